@@ -1,0 +1,1 @@
+"""The fire-brigade agent: world model, FireView, decision module, tactics and the kernel client."""

@@ -1,0 +1,85 @@
+"""`firebrigade` console script.
+
+Subcommands live in `tools/cmd_*.py`. Each such module defines
+``register(cli: CommandLine) -> None`` and calls ``cli.command("group name", ...)``
+for every command it provides, so adding a command never means editing this file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import tools
+
+AddArguments = Callable[[argparse.ArgumentParser], None]
+Run = Callable[[argparse.Namespace], int | None]
+
+
+class UsageError(Exception):
+    """Raised by a command for bad user input; printed as one line, exit code 2."""
+
+
+@dataclass
+class _Group:
+    parser: argparse.ArgumentParser
+    sub: argparse._SubParsersAction
+    children: dict[str, _Group] = field(default_factory=dict)
+
+
+class CommandLine:
+    def __init__(self) -> None:
+        self.parser = argparse.ArgumentParser(
+            prog="firebrigade",
+            description="Learning fire brigade for the RoboCup Rescue Simulation server.",
+        )
+        self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND"))
+
+    def command(self, name: str, *, help: str, add_arguments: AddArguments | None, run: Run) -> None:
+        """Register `name` ("train" or "trace check") with its arguments and handler."""
+        *groups, leaf = name.split()
+        node = self._root
+        for g in groups:
+            if g not in node.children:
+                p = node.sub.add_parser(g, help=f"{g} commands")
+                node.children[g] = _Group(p, p.add_subparsers(dest=f"{g}_command", metavar="COMMAND"))
+            node = node.children[g]
+        p = node.sub.add_parser(leaf, help=help, description=help)
+        if add_arguments is not None:
+            add_arguments(p)
+        p.set_defaults(_run=run, _parser=p)
+
+
+def build() -> CommandLine:
+    cli = CommandLine()
+    for info in sorted(pkgutil.iter_modules(tools.__path__), key=lambda m: m.name):
+        if info.name.startswith("cmd_"):
+            importlib.import_module(f"tools.{info.name}").register(cli)
+    return cli
+
+
+def main(argv: list[str] | None = None) -> int:
+    cli = build()
+    args = cli.parser.parse_args(argv)
+    run = getattr(args, "_run", None)
+    if run is None:
+        # A group name alone ("firebrigade trace"): show what it holds.
+        cli.parser.parse_args([*(argv if argv is not None else sys.argv[1:]), "--help"])
+        return 2
+    try:
+        code = run(args)
+    except UsageError as exc:
+        print(f"firebrigade: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("firebrigade: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
