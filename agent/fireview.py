@@ -22,7 +22,8 @@ FLOOR_HEIGHT_M = 3.0  # the fire simulator's hard-coded floor height (SIMULATION
 HP_MAX = 10000  # every human's starting HP in RCRS (PROTOCOL.md §5.7)
 
 # Buildings whose centres are closer than this (mm) are fire neighbours; see `fire_neighbours`.
-NEIGHBOUR_RADIUS_MM = 30000.0
+# 50 m leaves 4 % of Sakae's buildings without a neighbour (30 m left 38 %); radiation reaches that far.
+NEIGHBOUR_RADIUS_MM = 50000.0
 
 
 def on_fire(fieryness: np.ndarray) -> np.ndarray:

@@ -33,6 +33,8 @@ class Scenario:
     fire_brigades: tuple[int, ...] = ()
     police_forces: tuple[int, ...] = ()
     ambulance_teams: tuple[int, ...] = ()
+    # Bed capacity of each refuge, aligned with `refuges` (scenario `bedCapacity`, default 1000); may be empty.
+    refuge_beds: tuple[int, ...] = ()
 
 
 @dataclass(eq=False)

@@ -1,0 +1,373 @@
+"""The kernel client: the only code of the agent that touches sockets.
+
+asyncio, one process, one TCP connection per brigade (what the Java launcher does). Each connection goes
+AKConnect → KAConnectOK → AKAcknowledge → (KASense → command)* → Shutdown/EOF (PROTOCOL.md §4). Brigades are
+added one after the other until the requested number is reached or the kernel answers KAConnectError
+("No more agents"), which is reported in the summary, not raised. All brigades share one `WorldModel`.
+
+A run ends cleanly, with a one-line reason and an exit code (`EXIT_CODES`), on Shutdown, EOF, a reset
+socket, a malformed frame, or a kernel that sends nothing for `stall_timeout` seconds. Each frame goes out
+in one write (header and payload together: the kernel's reader loses sync on split frames).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as _dt
+import logging
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agent.brigade import Brigade, Rest, to_message
+from agent.decision.reward import step_reward
+from agent.world import WorldModel
+from protocol import messages as m
+from protocol.errors import ProtocolError
+from protocol.framing import FrameDecoder, encode_frame
+from protocol.urn import EntityURN
+
+log = logging.getLogger(__name__)
+
+AGENT_NAME = "firebrigade.agent"
+PROTOCOL_VERSION = 2
+READ_CHUNK = 1 << 16
+
+#: End reasons and the exit code each maps to (the CLI returns the worst one).
+EXIT_CODES: dict[str, int] = {
+    "shutdown": 0,  # the kernel's Shutdown: the normal end
+    "eof": 0,  # the kernel closed the socket; PROTOCOL §4.8 says treat as shutdown
+    "refused": 3,  # no brigade got an entity ("No more agents" on the first try)
+    "reset": 4,  # connection reset / broken pipe
+    "stalled": 5,  # no frame within the stall timeout
+    "protocol-error": 6,  # a malformed frame or message from the kernel
+    "connect-failed": 7,  # nobody listening / handshake never completed
+}
+
+
+@dataclass
+class BrigadeResult:
+    request_id: int
+    agent_id: int | None = None
+    end_reason: str = ""
+    detail: str = ""
+    steps: int = 0
+    last_time: int = 0
+    commands: dict[str, int] = field(default_factory=dict)
+    water_sent: int = 0
+    targets: list[int] = field(default_factory=list)
+    decision_errors: int = 0
+    trace: str | None = None
+
+    def to_json(self) -> dict:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass
+class RunSummary:
+    """What a run did. `reason` is one line; `exit_code` the worst of the brigades' ends."""
+
+    brigades: list[BrigadeResult]
+    refused: str | None  # the KAConnectError reason that stopped adding brigades, if any
+    reason: str
+    exit_code: int
+    steps: int  # distinct timesteps answered by the team
+    extinguish_sent: int
+    reward_sum: float  # paper reward (agent.decision.reward) summed over the team's views, one per step
+    seconds: float
+    world: WorldModel | None = field(default=None, repr=False, compare=False)  # the team's final world
+
+    @property
+    def connected(self) -> int:
+        return sum(1 for b in self.brigades if b.agent_id is not None)
+
+    def to_json(self) -> dict:
+        return {
+            "connected": self.connected, "refused": self.refused, "reason": self.reason,
+            "exit_code": self.exit_code, "steps": self.steps, "extinguish_sent": self.extinguish_sent,
+            "reward_sum": self.reward_sum, "seconds": round(self.seconds, 3),
+            "brigades": [b.to_json() for b in self.brigades],
+        }
+
+
+class _End(Exception):
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+class _Connection:
+    """Framed message I/O over one asyncio stream pair, with optional trace recording."""
+
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, recorder: Any = None):
+        self.reader = reader
+        self.writer = writer
+        self.decoder = FrameDecoder()
+        self.pending: list[bytes] = []
+        self.recorder = recorder
+
+    async def send(self, message: Any) -> None:
+        frame = encode_frame(m.encode_message(message))
+        if self.recorder is not None:
+            self.recorder.write_frame("to_kernel", frame)
+        try:
+            self.writer.write(frame)  # header and payload in one write
+            await self.writer.drain()
+        except (ConnectionError, OSError) as exc:
+            raise _End("reset", f"send failed: {exc}") from None
+
+    async def receive(self, timeout: float) -> Any:
+        """The next decoded message; raises `_End` on EOF, reset, stall or a malformed frame."""
+        while not self.pending:
+            try:
+                chunk = await asyncio.wait_for(self.reader.read(READ_CHUNK), timeout)
+            except TimeoutError:
+                raise _End("stalled", f"no frame from the kernel for {timeout:g} s") from None
+            except (ConnectionError, OSError) as exc:
+                raise _End("reset", f"connection lost: {exc}") from None
+            if not chunk:
+                try:
+                    self.decoder.eof()
+                except ProtocolError as exc:
+                    raise _End("protocol-error", str(exc)) from None
+                raise _End("eof", "the kernel closed the connection")
+            try:
+                self.pending.extend(self.decoder.feed(chunk))
+            except ProtocolError as exc:
+                raise _End("protocol-error", str(exc)) from None
+        payload = self.pending.pop(0)
+        if self.recorder is not None:
+            self.recorder.write_frame("to_agent", encode_frame(payload))
+        try:
+            return m.decode_message(payload)
+        except ProtocolError as exc:
+            raise _End("protocol-error", str(exc)) from None
+
+    async def close(self) -> None:
+        try:
+            self.writer.close()
+            await self.writer.wait_closed()
+        except (ConnectionError, OSError):
+            pass
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+class _Team:
+    """State shared by the brigades of one run: the world, the team order, the policy, the reward."""
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+        self.world: WorldModel | None = None
+        self.team: list[int] = []
+        self.rewarded_times: set[int] = set()
+        self.reward_sum = 0.0
+        self.times: set[int] = set()
+
+    def join(self, ok: Any) -> WorldModel:
+        if self.world is None:
+            self.world = WorldModel.from_connect_ok(ok)
+        else:
+            self.world.add_agent(ok)
+        self.team.append(int(ok.agent_id))
+        return self.world
+
+    def account(self, time: int) -> None:
+        """Add the paper reward of the team's view once per timestep (the first brigade to act)."""
+        self.times.add(time)
+        if time in self.rewarded_times or self.world is None:
+            return
+        self.rewarded_times.add(time)
+        self.reward_sum += step_reward(self.world.to_fireview(self.team)).total
+
+
+class _Recorder:
+    """Writes one connection as an rcrs-trace/1 file (atomically, on close)."""
+
+    def __init__(self, path: Path, kernel: str) -> None:
+        from protocol import trace
+
+        self.path = path
+        self._t0 = _time.monotonic()
+        recorded = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+        self._writer = trace.TraceWriter(path, map="unknown", client=f"{AGENT_NAME} (python)",
+                                         kernel=kernel, recorded=recorded)
+
+    def write_frame(self, direction: str, frame: bytes) -> None:
+        self._writer.write_frame(direction, frame, _time.monotonic() - self._t0)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+async def _handshake(conn: _Connection, request_id: int, timeout: float) -> Any:
+    await conn.send(m.AKConnect(request_id=request_id, version=PROTOCOL_VERSION, name=AGENT_NAME,
+                                requested_entity_types=(int(EntityURN.FIRE_BRIGADE),)))
+    while True:
+        reply = await conn.receive(timeout)
+        if isinstance(reply, (m.KAConnectOK, m.KAConnectError)) and reply.request_id == request_id:
+            return reply
+        log.warning("request %d: ignoring %s before the connect reply", request_id, type(reply).__name__)
+
+
+async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: BrigadeResult,
+                      first_timeout: float, stall_timeout: float) -> None:
+    world = brigade.world
+    timeout = first_timeout
+    while True:
+        msg = await conn.receive(timeout)
+        timeout = stall_timeout
+        if isinstance(msg, m.KASense):
+            if msg.agent_id != brigade.id:
+                log.warning("brigade %d: KASense for agent %d ignored", brigade.id, msg.agent_id)
+                continue
+            world.merge_sense(msg)
+            result.last_time = t = int(msg.time)
+            started = _time.perf_counter()
+            try:
+                action = brigade.decide(t)
+            except Exception:  # a decision bug must not drop the brigade: rest this step, keep playing
+                log.exception("brigade %d: decision failed at step %d; resting", brigade.id, t)
+                result.decision_errors += 1
+                action = Rest("decision failed") if t >= world.config.ignore_until else None
+            spent = _time.perf_counter() - started
+            if spent * 2000.0 > world.config.think_time_ms:
+                log.warning("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t,
+                            spent * 1000.0, world.config.think_time_ms)
+            if action is not None:
+                await conn.send(to_message(action, brigade.id, t))
+                team.account(t)
+        elif isinstance(msg, m.Shutdown):
+            raise _End("shutdown", f"kernel shutdown after step {result.last_time}")
+        else:
+            log.info("brigade %d: ignoring %s", brigade.id, type(msg).__name__)
+
+
+async def run_brigades(
+    host: str,
+    port: int,
+    brigades: int | str,
+    policy: Any,
+    *,
+    record_dir: str | Path | None = None,
+    stall_timeout: float = 60.0,
+    connect_timeout: float = 10.0,
+    first_sense_timeout: float | None = None,
+    on_event: Callable[[str], None] | None = None,
+) -> RunSummary:
+    """Connect up to `brigades` fire brigades (an int, or "all" for every free slot) and play the run.
+
+    `policy` is anything with ``choose(view, me) -> building index | None`` (a strategy or a `QPolicy`); if
+    it has ``end_episode(final_view)`` that is called once at the end with the team's last view.
+    `first_sense_timeout` bounds the wait for step 1 (default: the kernel's connect-time + 10 s, since the
+    kernel starts only once every agent connected); `stall_timeout` every later wait.
+    """
+    limit = None if brigades == "all" else int(brigades)
+    if limit is not None and limit < 1:
+        raise ValueError("brigades must be >= 1 or 'all'")
+    started = _time.monotonic()
+    say = on_event or (lambda _msg: None)
+    team = _Team(policy)
+    results: list[BrigadeResult] = []
+    tasks: list[asyncio.Task] = []
+    refused: str | None = None
+    record_path = Path(record_dir) if record_dir is not None else None
+    if record_path is not None:
+        record_path.mkdir(parents=True, exist_ok=True)
+
+    async def play(conn: _Connection, brigade: Brigade, result: BrigadeResult) -> None:
+        cfg = brigade.world.config
+        # Before the first step the kernel may wait for every agent to connect (connect-time).
+        first = first_sense_timeout
+        if first is None:
+            first = max(stall_timeout, cfg.connect_time_ms / 1000.0 + 10.0)
+        try:
+            await _sense_loop(conn, brigade, team, result, first, stall_timeout)
+        except _End as end:
+            result.end_reason, result.detail = end.reason, end.detail
+        finally:
+            s = brigade.stats
+            result.steps, result.commands = s.steps, dict(s.commands)
+            result.water_sent, result.targets = s.water_sent, sorted(s.targets)
+            await conn.close()
+
+    request_id = 0
+    while limit is None or request_id < limit:
+        request_id += 1
+        result = BrigadeResult(request_id=request_id)
+        try:
+            reader, writer = await asyncio.wait_for(asyncio.open_connection(host, port), connect_timeout)
+        except (TimeoutError, OSError) as exc:
+            result.end_reason, result.detail = "connect-failed", f"cannot connect to {host}:{port}: {exc}"
+            results.append(result)
+            break
+        recorder = None
+        if record_path is not None:
+            result.trace = str(record_path / f"firebrigade-{request_id}.jsonl.gz")
+            recorder = _Recorder(Path(result.trace), kernel=f"{host}:{port}")
+        conn = _Connection(reader, writer, recorder)
+        try:
+            reply = await _handshake(conn, request_id, connect_timeout if not tasks else stall_timeout)
+        except _End as end:
+            result.end_reason = "connect-failed" if end.reason in ("stalled", "eof") else end.reason
+            result.detail = f"handshake: {end.detail}"
+            await conn.close()
+            results.append(result)
+            break
+        if isinstance(reply, m.KAConnectError):
+            refused = reply.reason
+            result.end_reason, result.detail = "refused", f"kernel refused: {reply.reason}"
+            say(f"request {request_id}: kernel refused ({reply.reason}); {len(tasks)} brigade(s) connected")
+            await conn.close()
+            results.append(result)
+            break
+        try:
+            world = team.join(reply)
+        except ProtocolError as exc:
+            result.end_reason, result.detail = "protocol-error", f"KAConnectOK: {exc}"
+            await conn.close()
+            results.append(result)
+            break
+        result.agent_id = int(reply.agent_id)
+        await conn.send(m.AKAcknowledge(request_id=request_id, agent_id=result.agent_id))
+        say(f"request {request_id}: brigade {result.agent_id} connected")
+        brigade = Brigade(result.agent_id, world, policy, team.team)
+        results.append(result)
+        tasks.append(asyncio.create_task(play(conn, brigade, result)))
+
+    if tasks:
+        await asyncio.gather(*tasks)
+    if team.world is not None:
+        end_episode = getattr(policy, "end_episode", None)
+        if callable(end_episode):
+            end_episode(team.world.to_fireview(team.team))
+    return _summarise(results, refused, team, _time.monotonic() - started)
+
+
+def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, seconds: float) -> RunSummary:
+    played = [r for r in results if r.agent_id is not None]
+    if played:
+        worst = max(played, key=lambda r: EXIT_CODES.get(r.end_reason, 1))
+        code = EXIT_CODES.get(worst.end_reason, 1)
+        reason = f"{len(played)} brigade(s): {worst.end_reason} ({worst.detail})"
+        if refused is not None:
+            reason += f"; kernel refused more: {refused}"
+    elif results:
+        last = results[-1]
+        code = EXIT_CODES.get(last.end_reason, 1)
+        reason = f"no brigade connected: {last.detail}"
+    else:
+        code, reason = 1, "nothing attempted"
+    return RunSummary(
+        brigades=results, refused=refused, reason=reason, exit_code=code, steps=len(team.times),
+        extinguish_sent=sum(r.commands.get("Extinguish", 0) for r in results),
+        reward_sum=team.reward_sum, seconds=seconds, world=team.world,
+    )
+
+
+def run_brigades_sync(host: str, port: int, brigades: int | str, policy: Any, **kwargs: Any) -> RunSummary:
+    """`run_brigades` for callers without an event loop."""
+    return asyncio.run(run_brigades(host, port, brigades, policy, **kwargs))

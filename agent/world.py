@@ -1,0 +1,602 @@
+"""The live agent's world model: what the kernel told us at connect time, kept current from every KASense.
+
+Built from a KAConnectOK's entities and config, then merged with each KASense change set by the rules of
+PROTOCOL.md §4.6: an unknown entity type or a property its type does not have is skipped, a property sent
+with ``defined=false`` becomes unknown (it is removed from the entity), deletes remove entities.
+
+Besides the generic store (`entities`: id -> `EntityState`), the model keeps what the fire brigade needs in
+typed form: building centres/areas/floors/codes (`static`, a `MapStatic` built once), the live fieryness and
+temperature arrays aligned with it (updated during the merge, so `to_fireview` only copies), civilians, the
+road graph with cached shortest paths (`graph`), refuges and hydrants, and the kernel config as typed values.
+
+One model per team: several brigades of one process share a `WorldModel` and merge their own KASense into it.
+Each perception reports current values of what that brigade sees now, so folding them in arrival order gives
+the union of the team's knowledge, newest first; every brigade's own water and position come only from its
+own sense (the kernel never sends another brigade's water after the start).
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+from collections import OrderedDict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agent.fireview import HP_MAX, UNBURNT, FireConfig, FireView, MapStatic
+from protocol.entities import ChangeSet, Entity
+from protocol.errors import ConfigError
+from protocol.urn import BUILDING_TYPES, ENTITY_PROPERTIES, EntityURN, PropertyURN
+
+log = logging.getLogger(__name__)
+
+P = PropertyURN
+AREA_TYPES: frozenset[int] = frozenset(
+    (EntityURN.ROAD, EntityURN.HYDRANT, *BUILDING_TYPES)
+)
+HUMAN_TYPES: frozenset[int] = frozenset(
+    (EntityURN.CIVILIAN, EntityURN.FIRE_BRIGADE, EntityURN.AMBULANCE_TEAM, EntityURN.POLICE_FORCE)
+)
+#: Building types the fire simulator can burn; refuges and the centres are non-inflammable (PROTOCOL §5.1).
+INFLAMMABLE_TYPES: frozenset[int] = frozenset((EntityURN.BUILDING, EntityURN.GAS_STATION))
+_BUILDING_CODES = frozenset(int(t) for t in BUILDING_TYPES)
+# Property-set lookup by plain int type code: the merge's hot path avoids enum hashing.
+_ALLOWED: dict[int, frozenset[int]] = {
+    int(t): frozenset(int(p) for p in props) for t, props in ENTITY_PROPERTIES.items()
+}
+_FIERYNESS, _TEMPERATURE = int(P.FIERYNESS), int(P.TEMPERATURE)
+_EDGES, _X, _Y = int(P.EDGES), int(P.X), int(P.Y)
+_CIVILIAN = int(EntityURN.CIVILIAN)
+
+
+# --------------------------------------------------------------------------------------------- config
+
+
+@dataclass(frozen=True)
+class KernelConfig:
+    """The agent-visible kernel config (PROTOCOL.md §4.2) as typed values."""
+
+    think_time_ms: int
+    ignore_until: int
+    connect_time_ms: int
+    fire: FireConfig
+    raw: Mapping[str, str]
+
+    @staticmethod
+    def from_strings(data: Mapping[str, str]) -> KernelConfig:
+        """Parse the config map of a KAConnectOK. Missing or non-integer keys raise `ConfigError`."""
+
+        def integer(key: str, default: int | None = None) -> int:
+            text = data.get(key)
+            if text is None:
+                if default is None:
+                    raise ConfigError(f"kernel config lacks {key!r}")
+                log.warning("kernel config lacks %r; using %d", key, default)
+                return default
+            try:
+                return int(str(text).strip())
+            except ValueError:
+                raise ConfigError(f"kernel config {key!r} is not an integer: {text!r}") from None
+
+        defaults = FireConfig()
+        fire = FireConfig(
+            max_distance=integer("fire.extinguish.max-distance"),
+            max_water_per_step=integer("fire.extinguish.max-sum"),
+            tank_maximum=integer("fire.tank.maximum"),
+            refill_rate=integer("fire.tank.refill_rate", defaults.refill_rate),
+            hydrant_refill_rate=integer("fire.tank.refill_hydrant_rate", defaults.hydrant_refill_rate),
+        )
+        return KernelConfig(
+            think_time_ms=integer("kernel.agents.think-time"),
+            ignore_until=integer("kernel.agents.ignoreuntil"),
+            connect_time_ms=integer("kernel.startup.connect-time", 300000),
+            fire=fire,
+            raw=dict(data),
+        )
+
+
+# --------------------------------------------------------------------------------------------- entities
+
+
+class EntityState:
+    """One entity as the agent knows it: its type code and its *defined* properties (urn -> value)."""
+
+    __slots__ = ("urn", "props")
+
+    def __init__(self, urn: int, props: dict[int, Any] | None = None) -> None:
+        self.urn = int(urn)
+        self.props: dict[int, Any] = props if props is not None else {}
+
+    def get(self, prop: int, default: Any = None) -> Any:
+        return self.props.get(prop, default)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, EntityState) and self.urn == other.urn and self.props == other.props
+
+    def __repr__(self) -> str:
+        return f"EntityState({self.urn}, {self.props!r})"
+
+
+@dataclass(frozen=True)
+class BuildingInfo:
+    id: int
+    urn: int
+    centre: tuple[float, float]
+    ground_area: int
+    total_area: int
+    floors: int
+    code: int
+    fieryness: int | None  # None: unknown (never seen burning state)
+    temperature: int | None
+
+
+@dataclass(frozen=True)
+class HumanInfo:
+    id: int
+    urn: int
+    position: int | None  # area id (or a carrying ambulance)
+    xy: tuple[float, float] | None
+    hp: int | None
+    damage: int | None
+    buriedness: int | None
+    water: int | None  # fire brigades only
+
+
+# --------------------------------------------------------------------------------------------- graph
+
+
+class AreaGraph:
+    """Roads and buildings joined through their edges' non-zero neighbours, with cached shortest paths.
+
+    Edge weight = Euclidean distance between the two areas' centres (their X, Y), mm. Passability follows
+    the area's own edge list (the traffic simulator checks the previous area's edges), so adjacency is
+    directed as the map gives it; shipped maps are symmetric.
+
+    Every query is answered from a shortest-path tree rooted at its *targets* (one area, a set of refill
+    places, the areas within reach of a building), grown backwards over incoming edges and cached by target
+    set. Brigades move every step but aim at the same few places, so a tree is computed once per target and
+    each brigade's path is then a walk along it: cheap even for dozens of brigades on a large map.
+    """
+
+    CACHE_SIZE = 256
+
+    def __init__(self, ids: Sequence[int], xy: np.ndarray, neighbours: Sequence[Sequence[int]]) -> None:
+        self.ids = np.asarray(ids, dtype=np.int64)
+        self._ids_list = [int(a) for a in ids]
+        self.index: dict[int, int] = {a: i for i, a in enumerate(self._ids_list)}
+        self.xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        index = self.index
+        src: list[int] = []
+        dst: list[int] = []
+        rows: list[list[int]] = []
+        for i, nbs in enumerate(neighbours):
+            row: list[int] = []
+            for nb in nbs:
+                j = index.get(nb)
+                if j is not None and j != i and j not in row:
+                    row.append(j)
+            rows.append(row)
+            src.extend([i] * len(row))
+            dst.extend(row)
+        # All edge weights at once: centre-to-centre distance, mm.
+        s_idx = np.asarray(src, dtype=np.int64)
+        d_idx = np.asarray(dst, dtype=np.int64)
+        weights = np.hypot(*(self.xy[d_idx] - self.xy[s_idx]).T).tolist() if src else []
+        # Incoming edges: for area v, the (u, w) with a passable edge u -> v (the backward search walks these).
+        self._incoming: list[list[tuple[int, float]]] = [[] for _ in rows]
+        for u, v, w in zip(src, dst, weights, strict=True):
+            self._incoming[v].append((u, w))
+        ids_list = self._ids_list
+        self.neighbour_sets: list[frozenset[int]] = [frozenset(ids_list[j] for j in row) for row in rows]
+        self._trees: OrderedDict[tuple[int, ...], tuple[list[float], list[int]]] = OrderedDict()
+        self._in_range: dict[tuple[float, float, float], np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(self._ids_list)
+
+    def connected(self, a: int, b: int) -> bool:
+        """True if area `a` has a passable edge to area `b`."""
+        i = self.index.get(int(a))
+        return i is not None and int(b) in self.neighbour_sets[i]
+
+    def tree_to(self, targets: Iterable[int]) -> tuple[list[float], list[int]]:
+        """(distance to the nearest target, next area index on the way) for every area (cached).
+
+        `targets` are area *indices*. Unreachable areas have distance inf and next -1; targets have next -1.
+        """
+        key = tuple(sorted(set(int(t) for t in targets)))
+        hit = self._trees.get(key)
+        if hit is not None:
+            self._trees.move_to_end(key)
+            return hit
+        n = len(self._ids_list)
+        dist = [math.inf] * n
+        nxt = [-1] * n
+        heap: list[tuple[float, int]] = []
+        for t in key:
+            dist[t] = 0.0
+            heap.append((0.0, t))
+        heapq.heapify(heap)
+        incoming = self._incoming
+        while heap:
+            d, v = heapq.heappop(heap)
+            if d > dist[v]:
+                continue
+            for u, w in incoming[v]:
+                nd = d + w
+                if nd < dist[u]:
+                    dist[u] = nd
+                    nxt[u] = v
+                    heapq.heappush(heap, (nd, u))
+        result = (dist, nxt)
+        self._trees[key] = result
+        if len(self._trees) > self.CACHE_SIZE:
+            self._trees.popitem(last=False)
+        return result
+
+    def _walk(self, nxt: list[int], start: int) -> list[int]:
+        out = [self._ids_list[start]]
+        j = nxt[start]
+        while j >= 0:
+            out.append(self._ids_list[j])
+            j = nxt[j]
+        return out
+
+    def _route(self, source: int, target_idx: Iterable[int]) -> tuple[float, list[int]] | None:
+        s = self.index.get(int(source))
+        if s is None:
+            return None
+        dist, nxt = self.tree_to(target_idx)
+        if not math.isfinite(dist[s]):
+            return None
+        return dist[s], self._walk(nxt, s)
+
+    def path(self, source: int, target: int) -> list[int] | None:
+        """Area ids from `source` to `target` inclusive, shortest by centre distance; None if unreachable."""
+        t = self.index.get(int(target))
+        if t is None:
+            return None
+        route = self._route(source, (t,))
+        return None if route is None else route[1]
+
+    def distance(self, source: int, target: int) -> float:
+        s, t = self.index.get(int(source)), self.index.get(int(target))
+        if s is None or t is None:
+            return math.inf
+        return self.tree_to((t,))[0][s]
+
+    def nearest(self, source: int, targets: Iterable[int]) -> tuple[int, float, list[int]] | None:
+        """The reachable target area nearest to `source` by path: (its id, the distance, the path)."""
+        idx = [self.index[t] for t in (int(x) for x in targets) if t in self.index]
+        if not idx:
+            return None
+        route = self._route(source, idx)
+        if route is None:
+            return None
+        return route[1][-1], route[0], route[1]
+
+    def areas_within(self, point: tuple[float, float], radius: float) -> np.ndarray:
+        """Indices of the areas whose centre lies within `radius` mm of `point` (cached per query)."""
+        key = (float(point[0]), float(point[1]), float(radius))
+        hit = self._in_range.get(key)
+        if hit is None:
+            d = self.xy - np.asarray(point, dtype=np.float64)
+            hit = np.flatnonzero(np.einsum("ij,ij->i", d, d) <= radius * radius)
+            if len(self._in_range) > 4096:
+                self._in_range.clear()
+            self._in_range[key] = hit
+        return hit
+
+    def path_into_range(self, source: int, point: tuple[float, float], radius: float) -> list[int] | None:
+        """Shortest path from `source` to the nearest area whose centre is within `radius` of `point`."""
+        cand = self.areas_within(point, radius)
+        if cand.size == 0:
+            return None
+        route = self._route(source, cand.tolist())
+        return None if route is None else route[1]
+
+
+# --------------------------------------------------------------------------------------------- world
+
+
+class WorldModel:
+    """Entities by id, typed views for the fire brigade, the road graph and the kernel config."""
+
+    def __init__(self, entities: Iterable[tuple[int, int, Mapping[int, Any]]], config: KernelConfig) -> None:
+        """`entities`: (id, type code, {property code: value}) of the initial world (defined values only)."""
+        self.config = config
+        self.time = 0
+        self.entities: dict[int, EntityState] = {}
+        for eid, urn, props in entities:
+            allowed = _ALLOWED.get(urn)
+            if allowed is None:
+                continue
+            self.entities[eid] = EntityState(urn, {p: v for p, v in props.items() if p in allowed})
+        self._build_static()
+        self._civ_dirty = True
+        self._civ_cache: tuple[np.ndarray, ...] | None = None
+        self.merges = 0
+
+    # ----- construction
+
+    @staticmethod
+    def from_entities(entities: Iterable[Entity], config: Mapping[str, str]) -> WorldModel:
+        """World from protocol `Entity` objects (a KAConnectOK's Entities) and its AgentConfig."""
+        return WorldModel(
+            ((e.id, e.urn, {p[0]: p[2] for p in e.properties if p[1]}) for e in entities),
+            KernelConfig.from_strings(config),
+        )
+
+    @staticmethod
+    def from_connect_ok(message: Any) -> WorldModel:
+        """World from a decoded KAConnectOK."""
+        return WorldModel.from_entities(message.entities, message.config)
+
+    def add_agent(self, message: Any) -> None:
+        """Fold in what another brigade's KAConnectOK adds: its own (complete) entity and other humans.
+
+        The areas are the same map; re-merging them would cost a full rebuild for nothing.
+        """
+        for e in message.entities:
+            if e.urn in HUMAN_TYPES:
+                self.merge_change(e.id, e.urn, [p for p in e.properties if p.defined])
+
+    def _build_static(self) -> None:
+        ents = self.entities
+        area_ids = sorted(i for i, e in ents.items() if e.urn in AREA_TYPES)
+        xy = np.zeros((len(area_ids), 2), dtype=np.float64)
+        neighbours: list[list[int]] = []
+        x_lo = y_lo = math.inf
+        x_hi = y_hi = -math.inf
+        for k, aid in enumerate(area_ids):
+            e = ents[aid]
+            g = e.props.get
+            xy[k, 0] = g(_X, 0)
+            xy[k, 1] = g(_Y, 0)
+            edges = g(_EDGES) or ()
+            neighbours.append([ed[4] for ed in edges if ed[4] != 0])  # Edge.neighbour; 0 = wall
+            if edges and e.urn in _BUILDING_CODES:  # bounds over building apexes = edge start points
+                xs = [ed[0] for ed in edges]
+                ys = [ed[1] for ed in edges]
+                x_lo, x_hi = min(x_lo, min(xs)), max(x_hi, max(xs))
+                y_lo, y_hi = min(y_lo, min(ys)), max(y_hi, max(ys))
+        self.graph = AreaGraph(area_ids, xy, neighbours)
+
+        b_ids = [a for a in area_ids if ents[a].urn in _BUILDING_CODES]
+        b_xy = [(ents[b].props.get(P.X, 0), ents[b].props.get(P.Y, 0)) for b in b_ids]
+        refuges = [a for a in area_ids if ents[a].urn == EntityURN.REFUGE]
+        hydrants = [a for a in area_ids if ents[a].urn == EntityURN.HYDRANT]
+        bounds = (float(x_lo), float(y_lo), float(x_hi), float(y_hi)) if math.isfinite(x_lo) else None
+        centre = self.graph.xy
+        gi = self.graph.index
+        self.static = MapStatic.build(
+            building_ids=b_ids,
+            building_xy=np.asarray(b_xy, dtype=np.float64).reshape(-1, 2),
+            ground_area=[ents[b].props.get(P.BUILDING_AREA_GROUND, 0) for b in b_ids],
+            floors=[ents[b].props.get(P.FLOORS, 1) for b in b_ids],
+            material=[ents[b].props.get(P.BUILDING_CODE, 0) for b in b_ids],
+            inflammable=[ents[b].urn in INFLAMMABLE_TYPES for b in b_ids],
+            refuge_ids=refuges,
+            refuge_xy=[centre[gi[r]] for r in refuges],
+            hydrant_ids=hydrants,
+            hydrant_xy=[centre[gi[h]] for h in hydrants],
+            bounds=bounds,
+        )
+        self.refuge_ids: tuple[int, ...] = tuple(refuges)
+        self.hydrant_ids: tuple[int, ...] = tuple(hydrants)
+        self._bindex = self.static.index_of
+        n = len(b_ids)
+        self.fieryness = np.full(n, UNBURNT, dtype=np.int64)
+        self.temperature = np.zeros(n, dtype=np.float64)
+        for i, b in enumerate(b_ids):
+            self._sync_building(i, ents[b])
+
+    def _sync_building(self, i: int, e: EntityState) -> None:
+        f = e.props.get(_FIERYNESS)
+        self.fieryness[i] = UNBURNT if f is None else f
+        t = e.props.get(_TEMPERATURE)
+        self.temperature[i] = 0.0 if t is None else t
+
+    # ----- merging
+
+    def merge_change(self, eid: int, urn: int, props: Iterable[tuple[int, bool, Any]]) -> None:
+        """Merge one entity change: (property code, defined, value) triples, PROTOCOL §4.6."""
+        e = self.entities.get(eid)
+        if e is None:
+            if urn not in _ALLOWED:
+                return  # unknown entity type: skipped
+            e = EntityState(urn)
+            self.entities[eid] = e
+        allowed = _ALLOWED[e.urn]
+        store = e.props
+        edges_changed = False
+        for purn, defined, value in props:
+            if purn not in allowed:
+                continue
+            if defined:
+                store[purn] = value
+            else:
+                store.pop(purn, None)
+            if purn == _EDGES:
+                edges_changed = True
+        if e.urn in _BUILDING_CODES:
+            i = self._bindex.get(eid)
+            if i is not None:
+                self._sync_building(i, e)
+        elif e.urn == _CIVILIAN:
+            self._civ_dirty = True
+        if edges_changed:
+            # Never seen in practice (edges are not re-sent), but a changed outline changes the graph.
+            log.info("edges of entity %d changed: rebuilding the area graph", eid)
+            self._rebuild_graph_only()
+
+    def _rebuild_graph_only(self) -> None:
+        ents = self.entities
+        ids = [int(a) for a in self.graph.ids]
+        neighbours = [
+            [ed[4] for ed in ((ents[a].props.get(_EDGES) if a in ents else None) or ()) if ed[4] != 0]
+            for a in ids
+        ]
+        self.graph = AreaGraph(ids, self.graph.xy, neighbours)
+
+    def delete(self, eid: int) -> None:
+        e = self.entities.pop(int(eid), None)
+        if e is None:
+            return
+        if e.urn == _CIVILIAN:
+            self._civ_dirty = True
+        elif e.urn in _BUILDING_CODES and int(eid) in self._bindex:
+            # A deleted building is unknown from now on (buildings are never deleted in practice).
+            i = self._bindex[int(eid)]
+            self.fieryness[i] = UNBURNT
+            self.temperature[i] = 0.0
+
+    def merge(self, changes: ChangeSet) -> None:
+        """Merge one change set (PROTOCOL §4.6): every change, then the deletes."""
+        merge_change = self.merge_change
+        for c in changes.changes:
+            merge_change(c.id, c.urn, c.properties)
+        for eid in changes.deletes:
+            self.delete(eid)
+        self.merges += 1
+
+    def merge_sense(self, sense: Any) -> None:
+        """Merge a decoded KASense: its time and its change set."""
+        if sense.time > self.time:
+            self.time = int(sense.time)
+        self.merge(sense.updates)
+
+    # ----- typed access
+
+    def entity(self, eid: int) -> EntityState | None:
+        return self.entities.get(int(eid))
+
+    def is_building(self, eid: int) -> bool:
+        e = self.entities.get(int(eid))
+        return e is not None and e.urn in _BUILDING_CODES
+
+    def is_area(self, eid: int) -> bool:
+        e = self.entities.get(int(eid))
+        return e is not None and e.urn in AREA_TYPES
+
+    def centre_of(self, area_id: int) -> tuple[float, float] | None:
+        i = self.graph.index.get(int(area_id))
+        if i is None:
+            return None
+        return float(self.graph.xy[i, 0]), float(self.graph.xy[i, 1])
+
+    def building(self, eid: int) -> BuildingInfo | None:
+        e = self.entities.get(int(eid))
+        if e is None or e.urn not in _BUILDING_CODES:
+            return None
+        g = e.props.get
+        return BuildingInfo(
+            id=int(eid), urn=e.urn, centre=(float(g(P.X, 0)), float(g(P.Y, 0))),
+            ground_area=int(g(P.BUILDING_AREA_GROUND, 0)), total_area=int(g(P.BUILDING_AREA_TOTAL, 0)),
+            floors=int(g(P.FLOORS, 1)), code=int(g(P.BUILDING_CODE, 0)),
+            fieryness=g(_FIERYNESS), temperature=g(_TEMPERATURE),
+        )
+
+    def human(self, eid: int) -> HumanInfo | None:
+        e = self.entities.get(int(eid))
+        if e is None or e.urn not in HUMAN_TYPES:
+            return None
+        g = e.props.get
+        return HumanInfo(
+            id=int(eid), urn=e.urn, position=g(P.POSITION), xy=self.xy_of(int(eid)),
+            hp=g(P.HP), damage=g(P.DAMAGE), buriedness=g(P.BURIEDNESS), water=g(P.WATER_QUANTITY),
+        )
+
+    def position_of(self, eid: int) -> int | None:
+        e = self.entities.get(int(eid))
+        return None if e is None else e.props.get(P.POSITION)
+
+    def xy_of(self, eid: int) -> tuple[float, float] | None:
+        """An entity's X, Y; for a human without them, its position area's centre; None if unknown."""
+        e = self.entities.get(int(eid))
+        if e is None:
+            return None
+        x, y = e.props.get(P.X), e.props.get(P.Y)
+        if x is not None and y is not None:
+            return float(x), float(y)
+        pos = e.props.get(P.POSITION)
+        return None if pos is None else self.centre_of(pos)
+
+    def water_of(self, eid: int) -> int:
+        e = self.entities.get(int(eid))
+        w = None if e is None else e.props.get(P.WATER_QUANTITY)
+        return 0 if w is None else int(w)
+
+    def civilian_ids(self) -> list[int]:
+        return sorted(i for i, e in self.entities.items() if e.urn == _CIVILIAN)
+
+    def civilians(self) -> list[HumanInfo]:
+        return [h for h in (self.human(i) for i in self.civilian_ids()) if h is not None]
+
+    # ----- FireView
+
+    def _civilian_arrays(self) -> tuple[np.ndarray, ...]:
+        if not self._civ_dirty and self._civ_cache is not None:
+            return self._civ_cache
+        ids, xy, bidx, hp, dmg = [], [], [], [], []
+        for cid in self.civilian_ids():
+            loc = self.xy_of(cid)
+            if loc is None:
+                continue  # seen without any position: nothing a decision could use
+            g = self.entities[cid].props.get
+            ids.append(cid)
+            xy.append(loc)
+            pos = g(P.POSITION)
+            bidx.append(self._bindex.get(pos, -1) if pos is not None else -1)
+            h = g(P.HP)
+            hp.append(HP_MAX if h is None else h)  # unknown HP: assume healthy
+            d = g(P.DAMAGE)
+            dmg.append(0 if d is None else d)
+        self._civ_cache = (
+            np.asarray(ids, dtype=np.int64),
+            np.asarray(xy, dtype=np.float64).reshape(-1, 2),
+            np.asarray(bidx, dtype=np.int64),
+            np.asarray(hp, dtype=np.int64),
+            np.asarray(dmg, dtype=np.int64),
+        )
+        self._civ_dirty = False
+        return self._civ_cache
+
+    def to_fireview(self, team: Sequence[int]) -> FireView:
+        """This step's FireView for the brigades `team` (their order gives the `me` indices).
+
+        Building arrays are copies (a learner may keep last step's view); civilian arrays are rebuilt only
+        when a civilian changed and are never mutated afterwards, so sharing them is safe.
+        """
+        civ = self._civilian_arrays()
+        n = len(team)
+        bxy = np.zeros((n, 2), dtype=np.float64)
+        bw = np.zeros(n, dtype=np.int64)
+        for k, bid in enumerate(team):
+            loc = self.xy_of(bid)
+            if loc is not None:
+                bxy[k] = loc
+            bw[k] = self.water_of(bid)
+        return FireView(
+            static=self.static,
+            time=self.time,
+            fieryness=self.fieryness.copy(),
+            temperature=self.temperature.copy(),
+            civilian_ids=civ[0],
+            civilian_xy=civ[1],
+            civilian_building=civ[2],
+            civilian_hp=civ[3],
+            civilian_damage=civ[4],
+            brigade_ids=np.asarray(team, dtype=np.int64),
+            brigade_xy=bxy,
+            brigade_water=bw,
+            config=self.config.fire,
+        )
+
+    def snapshot(self) -> dict[int, tuple[int, dict[int, Any]]]:
+        """{id: (type code, {property: value})}: the store as plain data (for comparisons and tests)."""
+        return {i: (e.urn, dict(e.props)) for i, e in self.entities.items()}

@@ -1,0 +1,199 @@
+"""Entity / property / change-set codec between the protobuf runtime's objects and `entities` values.
+
+Decoding walks the runtime's parsed objects (fast C parse, one Python pass building immutable values);
+encoding writes the wire bytes directly, field by field in field-number order with proto3's rules
+(implicit-presence scalars skipped at their default, oneof members always written, repeated ints
+packed) — the same bytes the kernel's Java protobuf writes.
+"""
+
+from __future__ import annotations
+
+import struct
+
+from ._wire import check_int32, length_delimited, packed_int32, varint
+from .entities import ChangeSet, Edge, Entity, EntityChange, Point, Property
+from .errors import DecodeError, EncodeError
+from .urn import PROPERTY_BY_CODE, PROPERTY_TYPES, PropertyType, name_of
+
+_tnew = tuple.__new__
+
+# The PropertyProto oneof member each standard property type must use (§2.6).
+_ONEOF_OF_TYPE = {
+    PropertyType.INT: "intValue",
+    PropertyType.ENTITY_REF: "intValue",
+    PropertyType.BOOL: "boolValue",
+    PropertyType.ENTITY_REF_LIST: "intList",
+    PropertyType.INT_ARRAY: "intList",
+    PropertyType.EDGE_LIST: "edgeList",
+}
+EXPECTED_ONEOF: dict[int, str] = {int(u): _ONEOF_OF_TYPE[t] for u, t in PROPERTY_TYPES.items()}
+
+
+def _bad_property(owner: str, urn: int, kind: str | None) -> DecodeError:
+    return DecodeError(
+        f"{owner}, property {name_of(urn, PROPERTY_BY_CODE)}: value in {kind}, "
+        f"expected {EXPECTED_ONEOF.get(urn)}"
+    )
+
+
+# Standard properties whose value is not an intValue: an intValue for one of them is malformed.
+_NOT_INT = frozenset(u for u, kind in EXPECTED_ONEOF.items() if kind != "intValue")
+
+
+def decode_properties(props, owner_kind: str, owner_id: int) -> tuple[Property, ...]:  # noqa: ANN001
+    """Typed `Property` tuple from a repeated PropertyProto (the hot loop of every decode).
+
+    A known property whose value sits in the wrong oneof member raises `DecodeError` naming the owner
+    (``owner_kind`` + ``owner_id``, formatted only then) and the property.
+    """
+    out = []
+    append = out.append
+    not_int = _NOT_INT
+    for p in props:
+        kind = p.WhichOneof("value")
+        urn = p.urn
+        if kind == "intValue":
+            if urn in not_int:
+                raise _bad_property(f"{owner_kind} {owner_id}", urn, kind)
+            append(_tnew(Property, (urn, p.defined, p.intValue)))
+            continue
+        if kind is None:
+            append(_tnew(Property, (urn, p.defined, None)))
+            continue
+        if kind == "intList":
+            v = tuple(p.intList.values)
+        elif kind == "edgeList":
+            v = tuple([_tnew(Edge, (e.startX, e.startY, e.endX, e.endY, e.neighbour)) for e in p.edgeList.edges])
+        elif kind == "boolValue":
+            v = p.boolValue
+        elif kind == "doubleValue":
+            v = p.doubleValue
+        elif kind == "byteList":
+            v = p.byteList
+        elif kind == "intMatrix":
+            v = tuple([tuple(row.values) for row in p.intMatrix.values])
+        else:  # point2D
+            v = _tnew(Point, (p.point2D.X, p.point2D.Y))
+        want = EXPECTED_ONEOF.get(urn)
+        if want is not None and kind != want:
+            raise _bad_property(f"{owner_kind} {owner_id}", urn, kind)
+        append(_tnew(Property, (urn, p.defined, v)))
+    return tuple(out)
+
+
+def decode_entities(entities) -> tuple[Entity, ...]:  # noqa: ANN001 - repeated EntityProto
+    return tuple([
+        _tnew(Entity, (e.urn, eid, decode_properties(e.properties, "entity", eid)))
+        for e in entities
+        for eid in (e.entityID,)
+    ])
+
+
+def decode_changeset(cs) -> ChangeSet:  # noqa: ANN001 - ChangeSetProto
+    changes = tuple([
+        _tnew(EntityChange, (c.urn, eid, decode_properties(c.properties, "change of entity", eid)))
+        for c in cs.changes
+        for eid in (c.entityID,)
+    ])
+    return ChangeSet(changes, tuple(cs.deletes))
+
+
+# ---- encoding -----------------------------------------------------------------------------------
+
+_DOUBLE = struct.Struct("<d")
+_ZERO8 = bytes(8)
+
+
+def _double_field(tag: bytes, x: float) -> bytes:
+    raw = _DOUBLE.pack(x)
+    return b"" if raw == _ZERO8 else tag + raw  # proto3: +0.0 is the default and is not written
+
+
+def _int_field(tag: bytes, v: int, what: str) -> bytes:
+    return tag + varint(check_int32(v, what)) if v else b""
+
+
+def int_list_body(values, what: str) -> bytes:  # noqa: ANN001 - sequence of int
+    """An IntListProto's bytes: one packed field 1, absent when empty."""
+    if not values:
+        return b""
+    for v in values:
+        check_int32(v, what)
+    return length_delimited(b"\x0a", packed_int32(values))
+
+
+def _edge_body(e: Edge, what: str) -> bytes:
+    return b"".join((
+        _int_field(b"\x08", e[0], what), _int_field(b"\x10", e[1], what), _int_field(b"\x18", e[2], what),
+        _int_field(b"\x20", e[3], what), _int_field(b"\x28", e[4], what),
+    ))
+
+
+def _value_field(urn: int, value: object, what: str) -> bytes:
+    """The PropertyProto oneof field holding `value`, chosen by its Python type (and the URN for tuples)."""
+    if value is None:
+        return b""
+    if isinstance(value, bool):
+        return b"\x20\x01" if value else b"\x20\x00"
+    if isinstance(value, int):
+        return b"\x18" + varint(check_int32(value, what))
+    if isinstance(value, Point):
+        return length_delimited(b"\x52", _double_field(b"\x09", value.x) + _double_field(b"\x11", value.y))
+    if isinstance(value, float):
+        return b"\x29" + _DOUBLE.pack(value)
+    if isinstance(value, bytes | bytearray):
+        return length_delimited(b"\x32", bytes(value))
+    if isinstance(value, tuple | list):
+        want = EXPECTED_ONEOF.get(urn)
+        if want == "edgeList" or (want is None and value and isinstance(value[0], Edge)):
+            body = b"".join([length_delimited(b"\x0a", _edge_body(Edge(*e), what)) for e in value])
+            return length_delimited(b"\x4a", body)
+        if want is None and value and isinstance(value[0], tuple | list):
+            rows = b"".join([length_delimited(b"\x0a", int_list_body(r, what)) for r in value])
+            return length_delimited(b"\x42", rows)
+        return length_delimited(b"\x3a", int_list_body(value, what))
+    raise EncodeError(f"{what}: cannot encode a value of type {type(value).__name__}")
+
+
+def property_bytes(p: Property, owner: str) -> bytes:
+    if len(p) != 3:
+        raise EncodeError(f"{owner}: a property is (urn, defined, value), got {p!r}")
+    urn, defined, value = p
+    what = f"{owner}, property {name_of(urn, PROPERTY_BY_CODE)}"
+    return b"".join((
+        _int_field(b"\x08", urn, what),
+        b"\x10\x01" if defined else b"",
+        _value_field(urn, value, what),
+    ))
+
+
+def _properties_bytes(props: tuple[Property, ...], owner: str) -> bytes:
+    return b"".join([length_delimited(b"\x1a", property_bytes(Property(*p), owner)) for p in props])
+
+
+def entity_bytes(e: Entity) -> bytes:
+    """EntityProto: urn 1, entityID 2, properties 3."""
+    owner = f"entity {e.id}"
+    return b"".join((
+        _int_field(b"\x08", e.urn, owner), _int_field(b"\x10", e.id, owner), _properties_bytes(e.properties, owner),
+    ))
+
+
+def entity_list_body(entities: tuple[Entity, ...]) -> bytes:
+    return b"".join([length_delimited(b"\x0a", entity_bytes(e)) for e in entities])
+
+
+def changeset_body(cs: ChangeSet) -> bytes:
+    """ChangeSetProto: changes 1 (EntityChangeProto: entityID 1, urn 2, properties 3), deletes 2 packed."""
+    parts = []
+    for c in cs.changes:
+        owner = f"change of entity {c.id}"
+        parts.append(length_delimited(b"\x0a", b"".join((
+            _int_field(b"\x08", c.id, owner), _int_field(b"\x10", c.urn, owner),
+            _properties_bytes(c.properties, owner),
+        ))))
+    if cs.deletes:
+        for d in cs.deletes:
+            check_int32(d, "deleted entity id")
+        parts.append(length_delimited(b"\x12", packed_int32(cs.deletes)))
+    return b"".join(parts)

@@ -1,0 +1,516 @@
+"""Episodes in sim_lite: a Gymnasium-shaped environment driven by the decision module through `FireView`.
+
+``env = FireEnv(city)``; ``views, info = env.reset(seed=...)``; then each step
+``views, reward, terminated, truncated, info = env.step(targets)`` with one target building index (or None)
+per brigade. ``views`` is the team's `FireView` (brigades indexed by ``me``); ``reward`` is
+`agent.decision.reward.step_reward(view).total`.
+
+One call of `step` is kernel step t = time + 1, in the kernel's order (SIMULATION.md §1.5, §2, §4.4):
+
+1. ignitions flagged during t − 1 are applied (inflammable, fieryness 0 or 4);
+2. the tactics turn targets into commands (dropped while t < 3, `kernel.agents.ignoreuntil`);
+3. refill, then extinguish validation, from the positions at the end of t − 1; movement of the brigades
+   that did not extinguish;
+4. the fire model's step with the accepted water;
+5. misc: civilian health from the fieryness at the end of t − 1 (and the collapse effects at t = 2 when
+   the optional earthquake is on);
+6. the ignition simulator flags buildings from the state at t − 1 (they burn from t + 1);
+7. scores (legacy and RSL21) on the state at the end of t.
+
+**terminated** when nothing burns and nothing can: no building on fire (codes 1–3), no building at or above
+the ignition temperature (a hot burnt-out building can still light a neighbour), no ignition pending, and no
+random ignitions configured (λ = 0). The air grid is not consulted, since it only holds heat that came from
+buildings and decays by 0.86 per step. **truncated** at ``steps`` (the kernel's ``kernel.timesteps``, 300). After an early termination ``info["final"]``
+holds the scores at ``steps`` and the step rewards of the skipped steps (hurt civilians keep losing HP).
+
+Time labels: the view after step t has ``time == t``; the kernel shows that state to its agents in the KASense of
+time t + 1, and the commands chosen on it run in step t + 1 — here too. Checked against the recorded `testfire`
+kernel run (tests/sim_lite/test_env_trace.py): same tank levels step by step, same extinguish step ±1. (The
+reset view already shows scenario fires as heating, the kernel's first KASense not yet; commands on it are
+dropped either way.)
+
+What the view does not model: it is the whole world (no line-of-sight perception, no communication), with exact
+HP (the kernel rounds other agents' HP to 1000s); brigades take no damage and meet no blockades.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import logging
+import time as _time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from agent.decision.reward import RewardParts, step_reward
+from agent.fireview import FireConfig, FireView, on_fire
+from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
+from sim_lite.city import HYDRANT, REFUGE, City
+from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
+from sim_lite.ignition import Ignition, IgnitionParams, ignitable
+from sim_lite.roads import RoadGraph
+from sim_lite.score import Score, Scorer
+
+log = logging.getLogger(__name__)
+
+IGNITION_TEMPERATURE = 47.0  # resq-fire.*_ignition, the same for all three materials
+PROFILES = ("fire_era", "head")
+
+
+class FireModelLike(Protocol):
+    """What the env needs of `sim_lite.fire.FireModel`."""
+
+    fieryness: np.ndarray
+    temperature: np.ndarray
+
+    def ignite(self, indices) -> None: ...
+
+    def step(self, water_per_building: np.ndarray) -> Any: ...
+
+
+FireFactory = Callable[[City, Any, np.random.Generator], FireModelLike]
+
+
+def _default_fire_factory(city: City, params: Any, rng: np.random.Generator) -> FireModelLike:
+    from sim_lite.fire import FireModel, FireParams  # the physics module
+
+    return FireModel(city, params if params is not None else FireParams(), rng=rng)
+
+
+@dataclass
+class StepInfo:
+    """What `step` reports beside the reward (also as the `info` dict, see `as_dict`)."""
+
+    time: int
+    reward: RewardParts
+    score: Score
+    counts: np.ndarray  # buildings per fieryness code 0–8
+    extinguish_sent: int
+    extinguish_accepted: int
+    water_used: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "time": self.time,
+            "reward_parts": self.reward.to_json(),
+            "score": self.score.as_dict(),
+            "legacy": self.score.legacy,
+            "rsl21": self.score.rsl21,
+            "fieryness_counts": self.counts.tolist(),
+            "extinguish_sent": self.extinguish_sent,
+            "extinguish_accepted": self.extinguish_accepted,
+            "water_used": self.water_used,
+        }
+
+
+class FireEnv:
+    """One city, N brigades, the scenario's civilians and fires; see the module docstring."""
+
+    def __init__(
+        self,
+        city: City,
+        *,
+        n_brigades: int | None = None,
+        profile: str = "fire_era",
+        fire_config: FireConfig | None = None,
+        params: Any = None,
+        steps: int = 300,
+        ignition: IgnitionParams | None = None,
+        extra_fires: Sequence[int] = (),
+        collapse: bool = False,
+        misc: MiscParams | None = None,
+        speed_sd: float = 0.0,
+        fire_factory: FireFactory | None = None,
+        early_termination: bool = True,
+        ignite_at: dict[int, Sequence[int]] | None = None,
+        civilians_walk: bool = False,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        """`extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
+        walking-speed spread drawn at reset (the kernel's is 100; 0 keeps every brigade at 42 m/step).
+        `early_termination`: False runs every episode to `steps` (benchmarks). `ignite_at`: step -> building
+        indices lit just before that step (0: at reset, like scenario fires), for staged lessons; the episode
+        does not terminate while some are still to come. `civilians_walk`: undamaged civilians walk to the
+        nearest refuge (the sample civilian agent's rule, `sim_lite.civilians.CivilianWalk`); off by default.
+        `collapse`: the collapse simulator's earthquake at t = 1 and its injuries at t = 2; off by default
+        because it does not depend on fire fighting. `rng`: the generator a `reset()` without seed draws from
+        (default: seeded with 0, so every run is reproducible)."""
+        if profile not in PROFILES:
+            raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+        if steps < 1:
+            raise ValueError(f"steps must be ≥ 1, got {steps}")
+        self.city = city
+        self.static = city.map_static()
+        self.profile = profile
+        self.config = fire_config or FireConfig()
+        self.params = params
+        self.steps = int(steps)
+        self.ignition_params = ignition or IgnitionParams()
+        self.collapse = collapse
+        self.misc = misc or MiscParams()
+        self.speed_sd = float(speed_sd)
+        self.fire_factory = fire_factory or _default_fire_factory
+        self.early_termination = early_termination
+        self.civilians_walk = civilians_walk
+        self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
+        self._last_scheduled = max(self.ignite_at, default=0)
+        self.refill_threshold: int | None = None  # None: agent.decision.rules' default; strategies may set it
+        self.graph = RoadGraph(city)
+        self._n_buildings = city.n_buildings
+        self._inflammable = city.inflammable
+        self._refuge_mask = city.building_urn == REFUGE
+        self._hydrant_nodes = np.flatnonzero(city.road_urn == HYDRANT) + city.n_buildings
+        self._scorer = Scorer(city.ground_area * city.floors, city.importance)
+        scen = city.scenario
+        self._start_fires = [city.building_index(b) for b in (*scen.fires, *extra_fires)]
+        starts = [self.graph.node(a) for a in scen.fire_brigades]
+        self.n_brigades = len(starts) if n_brigades is None else int(n_brigades)
+        if self.n_brigades < 0:
+            raise ValueError(f"n_brigades must be ≥ 0, got {n_brigades}")
+        self._scenario_starts = starts
+        self._civ_nodes = [self.graph.node(a) for a in scen.civilians]
+        top = int(max(self.graph.node_ids.max(initial=0), 0))
+        self.brigade_ids = np.arange(top + 1, top + 1 + self.n_brigades, dtype=np.int64)
+        self.civilian_ids = np.arange(top + 1 + self.n_brigades, top + 1 + self.n_brigades + len(self._civ_nodes), dtype=np.int64)
+        self._master = rng if rng is not None else np.random.default_rng(0)
+        self.time = 0
+        self.fire: FireModelLike | None = None
+
+    # ---- Gymnasium-shaped API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None) -> tuple[FireView, dict[str, Any]]:
+        if seed is not None:
+            self._master = np.random.default_rng(seed)
+        fire_rng, civ_rng, ign_rng, place_rng = (np.random.default_rng(s) for s in self._master.integers(0, 2**63, 4))
+        self._civ_rng = civ_rng
+        self.time = 0
+        if self.fire is not None and hasattr(self.fire, "reset"):
+            # Same city: keep the model (and its per-map precomputation), restart its state and noise.
+            self.fire.reset()
+            self.fire.rng = fire_rng
+        else:
+            self.fire = self.fire_factory(self.city, self.params, fire_rng)
+        start = np.asarray(self._start_fires, dtype=np.int64)
+        if 0 in self.ignite_at:
+            start = np.concatenate([start, self.ignite_at[0]])
+        if start.size:
+            self.fire.ignite(start)
+        starts = list(self._scenario_starts[: self.n_brigades])
+        if len(starts) < self.n_brigades:
+            roads = np.flatnonzero(self.graph.is_road)
+            starts += place_rng.choice(roads, size=self.n_brigades - len(starts)).tolist()
+        speeds = None
+        if self.speed_sd > 0:
+            v = place_rng.normal(MOVE_MM_PER_STEP / SECONDS_PER_STEP, self.speed_sd, self.n_brigades)
+            speeds = (np.maximum(v, 0.0) * SECONDS_PER_STEP).tolist()
+        self.brigades = Brigades(
+            self.graph, self.city.building_xy, self._refuge_mask, self._hydrant_nodes, self.config,
+            self.brigade_ids, starts, speeds,
+        )
+        civ_building = np.array([n if n < self._n_buildings else -1 for n in self._civ_nodes], dtype=np.int64)
+        civ_xy = self.graph.node_xy[np.asarray(self._civ_nodes, dtype=np.int64)].reshape(-1, 2)
+        self.civilians = Civilians(
+            self.civilian_ids, civ_building, civ_xy, self._refuge_mask, self.city.code,
+            profile=self.profile, params=self.misc,
+        )
+        self._walk = (
+            CivilianWalk(self.civilians, self.graph, self._civ_nodes, np.flatnonzero(self._refuge_mask), CIVILIAN_MM_PER_STEP)
+            if self.civilians_walk
+            else None
+        )
+        self._ignition = Ignition(self.city, self.ignition_params, ign_rng)
+        self._pending = np.zeros(0, dtype=np.int64)
+        self._brokenness = np.zeros(self._n_buildings, dtype=np.int64)
+        self._fier = np.asarray(self.fire.fieryness, dtype=np.int64).copy()
+        self._temp = np.asarray(self.fire.temperature, dtype=np.float64).copy()
+        self._update_refill_mode()
+        view = self._view()
+        score = self._scorer.score(self._fier, self.civilians.hp)
+        info = StepInfo(0, step_reward(view), score, np.bincount(self._fier, minlength=9), 0, 0, 0).as_dict()
+        self.last_view, self.last_score = view, score
+        self.final_score = score
+        return view, info
+
+    def step(self, targets: Sequence[int | None]) -> tuple[FireView, float, bool, bool, dict[str, Any]]:
+        if self.fire is None:
+            raise RuntimeError("call reset() before step()")
+        t = self.time + 1
+        fire = self.fire
+        scheduled = self.ignite_at.get(t)
+        if scheduled is not None:
+            self._pending = np.unique(np.concatenate([self._pending, scheduled]))
+        if self._pending.size:
+            lit = self._pending[ignitable(self._fier[self._pending], self._inflammable[self._pending])]
+            if lit.size:
+                fire.ignite(lit)
+            self._pending = np.zeros(0, dtype=np.int64)
+        commands = self.brigades.plan(targets, t, self.refill_threshold)
+        delivered, accepted = self.brigades.execute(commands, self._fier, self._n_buildings)
+        fire.step(delivered)
+        prev = self._fier
+        if self.collapse:
+            self._earthquake(t)
+        self.civilians.step(self._civ_rng, prev)
+        if self._walk is not None:
+            self._walk.step()  # traffic moves them during t; misc saw their position at t − 1
+        self._pending = self._ignition.flags(t, prev)
+        self._fier = np.asarray(fire.fieryness, dtype=np.int64).copy()
+        self._temp = np.asarray(fire.temperature, dtype=np.float64).copy()
+        self.time = t
+        self._update_refill_mode()
+        view = self._view()
+        parts = step_reward(view)
+        score = self._scorer.score(self._fier, self.civilians.hp)
+        sent = sum(1 for c in commands if c.kind == EXTINGUISH)
+        info = StepInfo(t, parts, score, np.bincount(self._fier, minlength=9), sent, accepted, int(delivered.sum()))
+        self.last_view, self.last_score = view, score
+        self.final_score = score
+        terminated = self.early_termination and t < self.steps and self._fire_over()
+        truncated = t >= self.steps
+        out = info.as_dict()
+        if terminated:
+            out["final"] = self._project_to_end(view)
+        return view, parts.total, terminated, truncated, out
+
+    # ---- helpers ------------------------------------------------------------------------------------------
+    def ignite_next(self, indices: Sequence[int] | np.ndarray) -> None:
+        """Flag buildings (indices) as the ignition simulator would: they are lit before the next step (if
+        inflammable with fieryness 0 or 4) and burn from it. A pending flag also keeps the episode going."""
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if idx.size and ((idx < 0) | (idx >= self._n_buildings)).any():
+            raise ValueError(f"building indices out of range 0..{self._n_buildings - 1}: {idx.tolist()}")
+        self._pending = np.unique(np.concatenate([self._pending, idx]))
+
+    def awaiting_target(self, me: int) -> bool:
+        """True when brigade `me`'s next command will use a target: commands are accepted at the next step
+        and the brigade is not busy refilling. A learning policy should `observe` instead of `choose` otherwise."""
+        return self.time + 1 >= IGNORE_UNTIL and not self.brigades.refilling[me]
+
+    def _update_refill_mode(self) -> None:
+        from agent.decision import rules
+
+        b = self.brigades
+        if b.refill_table is None:
+            return
+        for k in range(b.n):
+            w = int(b.water[k])
+            if b.refilling[k]:
+                if rules.refill_complete(w, self.config):
+                    b.refilling[k] = False
+            elif rules.needs_refill(w, self.config, self.refill_threshold):
+                b.refilling[k] = True
+
+    def _project_to_end(self, view: FireView) -> dict[str, Any]:
+        """Scores at `steps` and the step rewards of the steps left, once the fire is over for good.
+
+        With no fire and none possible the buildings no longer change, so only civilian health moves on
+        (a hurt civilian keeps losing HP); this runs misc alone for the remaining steps, on a copy."""
+        civ = copy.deepcopy(self.civilians)
+        rng = np.random.default_rng(self._civ_rng.integers(2**63))
+        rest = 0.0
+        for t in range(self.time + 1, self.steps + 1):
+            hurt = (civ.hp > 0) & (civ.d > 0).any(axis=1)
+            if not hurt.any():
+                # Nothing changes any more: every remaining step has the same reward.
+                v = dataclasses.replace(view, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+                rest += step_reward(v).total * (self.steps + 1 - t)
+                break
+            civ.step(rng, self._fier)
+            v = dataclasses.replace(view, time=t, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+            rest += step_reward(v).total
+        score = self._scorer.score(self._fier, civ.hp)
+        self.final_score = score
+        return {"time": self.steps, "legacy": score.legacy, "rsl21": score.rsl21, "score": score.as_dict(),
+                "reward_rest": rest}
+
+    def _earthquake(self, t: int) -> None:
+        """Collapse simulator at t = 1; misc applies its effects one step later (SIMULATION.md §3.4)."""
+        if t == 1:
+            self._brokenness = draw_brokenness(self._civ_rng, self.city.code, self.misc)
+        elif t == 2:
+            self.civilians.apply_collapse(self._civ_rng, self._brokenness, self._brokenness)
+
+    def _fire_over(self) -> bool:
+        if self._pending.size or self.ignition_params.random_lambda > 0 or self.time < self._last_scheduled:
+            return False
+        if on_fire(self._fier).any():
+            return False
+        return not bool((self._temp[self._inflammable] >= IGNITION_TEMPERATURE).any())
+
+    def _view(self) -> FireView:
+        civ = self.civilians
+        b = self.brigades
+        return FireView(
+            static=self.static,
+            time=self.time,
+            fieryness=self._fier,
+            temperature=self._temp,
+            civilian_ids=civ.ids,
+            civilian_xy=civ.xy if self._walk is None else civ.xy.copy(),  # fixed unless civilians walk
+            civilian_building=civ.building if self._walk is None else civ.building.copy(),
+            civilian_hp=civ.hp.copy(),
+            civilian_damage=civ.damage.copy(),
+            brigade_ids=b.ids,
+            brigade_xy=b.xy.copy(),
+            brigade_water=b.water.copy(),
+            config=self.config,
+        )
+
+
+# ---- running whole episodes ---------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeResult:
+    seed: int | None
+    steps: int
+    terminated: bool
+    legacy: float  # scores at `steps` (projected past an early termination, see FireEnv._project_to_end)
+    rsl21: float
+    score: dict[str, float]  # their terms
+    reward_sum: float  # over the steps run
+    reward_parts: dict[str, float]  # summed over the steps run
+    reward_rest: float  # step rewards of the steps an early termination skipped (0 if none)
+    fieryness_counts: list[int]  # at the end
+    extinguish_accepted: int
+    water_used: int
+    seconds: float
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        d = dict(self.__dict__)
+        if not self.history:
+            d.pop("history")
+        return d
+
+
+def run_episode(
+    env: FireEnv,
+    strategy: Any,
+    seed: int | None = None,
+    *,
+    history: bool = False,
+    on_step: Callable[[FireView, dict[str, Any]], None] | None = None,
+) -> EpisodeResult:
+    """Run one episode with a strategy or policy (anything with ``choose(view, me)``).
+
+    The strategy's ``refill_threshold(config)`` (if any) drives the tactics' refill rule. Each step every
+    brigade whose next command uses a target gets ``choose``; the others (refilling, or before the kernel
+    accepts commands) get ``observe(view, me)`` if the strategy has it, so a learner still sees their reward.
+    ``end_episode(final_view)`` is called at the end if the strategy has it.
+    """
+    started = _time.perf_counter()
+    view, info = env.reset(seed=seed)
+    threshold = getattr(strategy, "refill_threshold", None)
+    env.refill_threshold = threshold(env.config) if callable(threshold) else None
+    env._update_refill_mode()
+    observe = getattr(strategy, "observe", None)
+    keys = ("water_damage", "fiery", "burnt_out", "civilians", "total")
+    parts_sum = dict.fromkeys(keys, 0.0)
+    reward_sum = 0.0
+    accepted = water = 0
+    hist: list[dict[str, Any]] = []
+    rest = 0.0
+    terminated = truncated = False
+    n = env.n_brigades
+    while not (terminated or truncated):
+        targets: list[int | None] = []
+        for me in range(n):
+            if env.awaiting_target(me):
+                targets.append(strategy.choose(view, me))
+            else:
+                if observe is not None:
+                    observe(view, me)
+                targets.append(None)
+        view, reward, terminated, truncated, info = env.step(targets)
+        reward_sum += reward
+        for k in keys:
+            parts_sum[k] += info["reward_parts"][k]
+        accepted += info["extinguish_accepted"]
+        water += info["water_used"]
+        if history:
+            hist.append(info)
+        if terminated:
+            rest = info["final"]["reward_rest"]
+        if on_step is not None:
+            on_step(view, info)
+    end = getattr(strategy, "end_episode", None)
+    if callable(end):
+        end(view)
+    score = env.final_score
+    return EpisodeResult(
+        seed=seed,
+        steps=env.time,
+        terminated=terminated,
+        legacy=score.legacy,
+        rsl21=score.rsl21,
+        score=score.as_dict(),
+        reward_sum=reward_sum,
+        reward_parts=parts_sum,
+        reward_rest=rest,
+        fieryness_counts=info["fieryness_counts"],
+        extinguish_accepted=accepted,
+        water_used=water,
+        seconds=_time.perf_counter() - started,
+        history=hist,
+    )
+
+
+# ---- map configuration ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """The parts of a map's `config/*.cfg` the episode needs."""
+
+    fire_config: FireConfig
+    random_lambda: float
+    timesteps: int
+    legacy_score: bool
+
+
+def read_map_config(map_dir: str | Path) -> MapConfig:
+    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps` and the score function
+    of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
+    cfg = Path(map_dir) / "config"
+    keys: dict[str, str] = {}
+    for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"):
+        path = cfg / name
+        if not path.is_file():
+            continue
+        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+            line = line.split("#", 1)[0].strip()
+            if not line or line.startswith("!") or ":" not in line:
+                continue
+            k, v = line.split(":", 1)
+            keys[k.strip()] = v.strip()
+
+    def num(key: str, default: float) -> float:
+        raw = keys.get(key)
+        if raw is None:
+            return default
+        try:
+            return float(raw)
+        except ValueError:
+            raise ValueError(f"{cfg}: {key}={raw!r} is not a number") from None
+
+    d = FireConfig()
+    fc = FireConfig(
+        max_distance=int(num("fire.extinguish.max-distance", d.max_distance)),
+        max_water_per_step=int(num("fire.extinguish.max-sum", d.max_water_per_step)),
+        tank_maximum=int(num("fire.tank.maximum", d.tank_maximum)),
+        refill_rate=int(num("fire.tank.refill_rate", d.refill_rate)),
+        hydrant_refill_rate=int(num("fire.tank.refill_hydrant_rate", d.hydrant_refill_rate)),
+    )
+    return MapConfig(
+        fire_config=fc,
+        random_lambda=num("ignition.random.lambda", 0.0),
+        timesteps=int(num("kernel.timesteps", 300)),
+        legacy_score="Legacy" in keys.get("score.function", ""),
+    )
+
+
+__all__ = ["FireEnv", "EpisodeResult", "run_episode", "read_map_config", "MapConfig", "StepInfo"]

@@ -1,0 +1,110 @@
+"""The live episode (kernel + brigades + learning) and the whole loop, with a fake launcher and runner."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from finetune_fakes import FakeKernelError, FakeLauncher, FakeRunner
+
+from agent.decision.qtable import QTable
+from agent.decision.sarsa import Sarsa
+from tools import finetune as ft
+
+
+def _episode(tmp_path: Path, launcher: FakeLauncher, runner: FakeRunner, **kw) -> ft.LiveEpisode:
+    return ft.LiveEpisode(rcrs_home=tmp_path / "rcrs", map="test", run_root=tmp_path / "runs", launch=launcher,
+                          run_brigades=runner, failures=(FakeKernelError,), **kw)
+
+
+def _learner(epsilon: float = 0.3) -> Sarsa:
+    return Sarsa(QTable.zeros(), epsilon=epsilon, rng=np.random.default_rng(1))
+
+
+def test_live_episode_learns_and_reports_the_kernel_score(tmp_path):
+    launcher, runner = FakeLauncher(scores=[2.5]), FakeRunner()
+    learner = _learner()
+    outcome = _episode(tmp_path, launcher, runner, think_time_ms=50, timesteps=5)(
+        episode=3, attempt=1, learner=learner)
+    assert outcome.score == 2.5 and outcome.building_term == 1.25 and outcome.civilian_term == 2.0
+    assert outcome.brigades == 2 and outcome.steps == 5
+    assert outcome.extinguish_commands > 0
+    assert outcome.reward_sum < 0  # the fire costs reward at every step
+    assert np.count_nonzero(learner.q.values) > 0  # SARSA updated the shared table during the run
+    call = launcher.calls[0]
+    assert call["profile"] == "fire-era" and call["think_time_ms"] == 50 and call["timesteps"] == 5
+    assert call["run_dir"] == tmp_path / "runs" / "episode-003"
+    assert runner.calls[0]["port"] == launcher.kernels[0].port and runner.calls[0]["host"] == "127.0.0.1"
+    assert runner.calls[0]["brigades"] == "all"
+    assert launcher.kernels[0].stopped
+
+
+@pytest.mark.parametrize("case, match", [
+    ("launch", "FakeKernelError: java missing"),
+    ("wait", "FakeKernelError: kernel died"),
+    ("refused", "no brigade connected"),
+    ("stalled", "brigades ended badly.*stalled"),
+    ("no score", "no final score"),
+])
+def test_live_episode_failures_become_episode_failed(tmp_path, case, match):
+    launcher, runner = FakeLauncher(), FakeRunner()
+    if case == "launch":
+        launcher.launch_errors[1] = FakeKernelError("java missing")
+    elif case == "wait":
+        launcher.wait_errors[1] = FakeKernelError("kernel died")
+    elif case == "refused":
+        runner.summaries[1] = {"brigades": [], "reason": "no brigade connected: kernel refused", "exit_code": 3}
+    elif case == "stalled":
+        runner.summaries[1] = {"reason": "2 brigade(s): stalled (no frame for 60 s)", "exit_code": 5}
+    else:
+        launcher.scores = [float("nan")]
+    with pytest.raises(ft.EpisodeFailed, match=match):
+        _episode(tmp_path, launcher, runner)(episode=1, attempt=2, learner=_learner())
+    assert all(k.stopped for k in launcher.kernels)  # no kernel is left running
+    if launcher.calls:
+        assert launcher.calls[0]["run_dir"].name == "episode-001-try2"
+
+
+def test_finetune_over_fake_kernel_retries_a_failed_launch_and_resumes(tmp_path):
+    table = QTable.zeros()
+    table.epsilon.initial = table.epsilon.current = 0.4
+    start = table.save(tmp_path / "pre.npz")
+    settings = ft.settings_for(map="test", scenario=None, brigades="all", seed=3, think_time_ms=None,
+                               timesteps=None, qtable_in=start)
+    out = tmp_path / "out" / "ft.npz"
+    launcher = FakeLauncher(launch_errors={2: FakeKernelError("port in use")})
+    play = _episode(tmp_path, launcher, FakeRunner())
+    result = ft.run_finetune(ft.FinetuneRequest(out=out, episodes=3, settings=settings), play)
+    assert [r.attempts for r in result.state.rows] == [1, 2, 1]
+    assert [r.score for r in result.state.rows] == pytest.approx([1.1, 1.3, 1.4])  # launch 2 failed
+    assert result.state.failures == ["episode 2 attempt 1: FakeKernelError: port in use"]
+    assert [int(r["extinguish_commands"]) > 0 for r in ft.read_csv_rows(result.csv_path)] == [True] * 3
+    learnt = QTable.load(out)
+    assert np.count_nonzero(learnt.values) > 0
+    assert learnt.epsilon.current == pytest.approx(0.4 * 0.9**3)  # one decay per episode, not per end_episode
+    more = ft.run_finetune(ft.FinetuneRequest(out=out, episodes=4, settings=settings, resume=True),
+                           _episode(tmp_path, FakeLauncher(), FakeRunner()))
+    assert more.newly_done == 1 and more.state.rows[-1].episode == 4
+
+
+def test_a_score_without_its_terms_is_kept_as_nan_and_survives_resume(tmp_path):
+    start = QTable.zeros().save(tmp_path / "pre.npz")
+    settings = ft.settings_for(map="test", scenario=None, brigades="all", seed=0, think_time_ms=None,
+                               timesteps=None, qtable_in=start)
+    out = tmp_path / "ft.npz"
+
+    class NoTerms(FakeLauncher):
+        def __call__(self, *a, **kw):
+            kernel = super().__call__(*a, **kw)
+            kernel.result.building_term = kernel.result.civilian_term = None  # the log extractor failed
+            return kernel
+
+    ft.run_finetune(ft.FinetuneRequest(out=out, episodes=1, settings=settings),
+                    _episode(tmp_path, NoTerms(), FakeRunner()))
+    rows = ft.read_csv_rows(tmp_path / "ft.npz.csv")
+    assert rows[0]["building_term"] == "nan" and float(rows[0]["score"]) == pytest.approx(1.1)
+    assert '"building_term": null' in ft.state_path_for(out).read_text()
+    result = ft.run_finetune(ft.FinetuneRequest(out=out, episodes=2, settings=settings, resume=True),
+                             _episode(tmp_path, FakeLauncher(), FakeRunner()))
+    assert np.isnan(result.state.rows[0].building_term) and result.state.rows[1].building_term == 0.55

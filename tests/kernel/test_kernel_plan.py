@@ -1,0 +1,153 @@
+"""Everything the launcher decides and lays out before a process starts; clear errors for bad setups.
+
+These run without Java or a built rcrs-server: a fake checkout has the jar names the build writes.
+"""
+
+from __future__ import annotations
+
+import socket
+import stat
+from pathlib import Path
+
+import pytest
+
+from tools.kernel import (
+    JavaError,
+    MapFilesError,
+    NotABuiltCheckoutError,
+    ScenarioError,
+    free_port_pair,
+    plan_run,
+)
+from tools.kernel.checkout import REQUIRED_JARS, find_java, java_major_version
+from tools.kernel.launcher import OVERLAY, SIMULATORS, lay_out_run_dir
+from tools.kernel.profile import config_values, parse_cfg
+from tools.kernel.scenario import read_scenario
+
+
+@pytest.fixture()
+def fake_home(tmp_path, maps_dir) -> Path:
+    home = tmp_path / "rcrs"
+    (home / "jars").mkdir(parents=True)
+    (home / "lib").mkdir()
+    for j in REQUIRED_JARS:
+        (home / "jars" / f"{j}.jar").write_bytes(b"")
+    (home / "lib" / "protobuf-java.jar").write_bytes(b"")
+    (home / "maps").mkdir()
+    (home / "maps" / "test").symlink_to(maps_dir / "test")
+    return home
+
+
+def test_plan_for_the_test_map_fills_every_slot(fake_home, tmp_path):
+    plan = plan_run(fake_home, "test", run_dir=tmp_path / "run", timesteps=50, port=40100)
+    assert plan.settings.port == 40100 and plan.settings.timesteps == 50
+    names = [c.name for c in plan.components]
+    assert names == [s.name for s in SIMULATORS] + ["civilian"]
+    assert {"fire", "ignition"} <= set(names)
+    assert {c.java_class for c in plan.components} >= {"firesimulator.FireSimulatorWrapper", "ignition.IgnitionSimulator"}
+    assert len(plan.scenario.fire_brigades) == 4 and plan.scenario.fires
+
+
+def test_run_dir_holds_config_overlay_scenario_and_leaves_the_map_alone(fake_home, tmp_path, maps_dir):
+    before = {p: p.stat().st_mtime_ns for p in (maps_dir / "test").rglob("*") if p.is_file()}
+    plan = plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100, think_time_ms=80, seed=3)
+    lay_out_run_dir(plan)
+    run = tmp_path / "run"
+    assert (run / "config" / "kernel.cfg").read_text() == (maps_dir / "test" / "config" / "kernel.cfg").read_text()
+    v = config_values(parse_cfg((run / "config" / OVERLAY).read_text()))
+    assert v["score.function"] == ["rescuecore2.standard.score.LegacyScoreFunction"]
+    assert v["kernel.agents.think-time"] == ["80"] and v["random.seed"] == ["3"]
+    assert v["kernel.port"] == ["40100"] and v["gis.map.dir"] == [str(run / "map")]
+    assert v["loadabletypes.inspect.dir"] == [str(fake_home.resolve() / "jars")]
+    assert read_scenario(run / "map" / "scenario.xml") == plan.scenario
+    assert (run / "map" / "map.gml").read_bytes() == (maps_dir / "test" / "map" / "map.gml").read_bytes()
+    assert (run / "logs").is_dir() and "log4j.category.kernel=debug" in (run / "log4j.properties").read_text()
+    after = {p: p.stat().st_mtime_ns for p in (maps_dir / "test").rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_a_map_directory_can_be_given_instead_of_a_name(fake_home, tmp_path, maps_dir):
+    plan = plan_run(fake_home, maps_dir / "sakae", run_dir=tmp_path / "run", port=40100)
+    assert plan.map_source.name == "sakae" and len(plan.scenario.fire_brigades) == 12
+
+
+def test_an_unbuilt_checkout_is_named_with_what_is_missing(fake_home):
+    (fake_home / "jars" / "resq-fire.jar").unlink()
+    for p in (fake_home / "lib").iterdir():
+        p.unlink()
+    with pytest.raises(NotABuiltCheckoutError, match=r"missing jars/resq-fire\.jar, lib/\*\.jar.*gradlew"):
+        plan_run(fake_home, "test")
+    with pytest.raises(NotABuiltCheckoutError, match="not a directory"):
+        plan_run(fake_home / "nowhere", "test")
+
+
+def test_a_map_without_its_files_is_named(fake_home, tmp_path, maps_dir):
+    with pytest.raises(MapFilesError, match="no map named 'kobe'.*have: test"):
+        plan_run(fake_home, "kobe")
+    partial = tmp_path / "partial"
+    (partial / "map").mkdir(parents=True)
+    (partial / "map" / "map.gml").write_bytes((maps_dir / "test" / "map" / "map.gml").read_bytes())
+    with pytest.raises(MapFilesError, match="lacks config/kernel.cfg"):
+        plan_run(fake_home, partial)
+
+
+def test_a_scenario_naming_non_buildings_is_refused(fake_home, tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<s:scenario xmlns:s="urn:roborescue:map:scenario"><s:fire s:location="901"/>'
+                   '<s:firebrigade s:location="901"/></s:scenario>')  # 901 is a road of the test map
+    with pytest.raises(ScenarioError, match=r"fires \[901\] are not buildings"):
+        plan_run(fake_home, "test", scenario=bad)
+
+
+def test_a_scenario_with_slots_nothing_fills_is_refused(fake_home, maps_dir):
+    # The map's own scenario has a police force and an ambulance team: the kernel would wait for them.
+    with pytest.raises(ScenarioError, match="police_forces.*ambulance_teams"):
+        plan_run(fake_home, "test", scenario=maps_dir / "test" / "map" / "scenario.xml")
+
+
+@pytest.mark.parametrize("text, major", [
+    ('openjdk version "17.0.15" 2025-04-15', 17), ('java version "1.8.0_392"', 8), ('openjdk version "21" 2023', 21),
+    ("no version here", None),
+])
+def test_java_version_parsing(text, major):
+    assert java_major_version(text) == major
+
+
+def _fake_java(tmp_path: Path, banner: str) -> Path:
+    home = tmp_path / "jdk"
+    (home / "bin").mkdir(parents=True)
+    java = home / "bin" / "java"
+    java.write_text(f"#!/bin/sh\necho '{banner}' >&2\n")
+    java.chmod(java.stat().st_mode | stat.S_IXUSR)
+    return home
+
+
+def test_too_old_java_is_refused(tmp_path, monkeypatch):
+    monkeypatch.setenv("JAVA_HOME", str(_fake_java(tmp_path, 'java version "1.8.0_392"')))
+    with pytest.raises(JavaError, match="Java 8; rcrs-server needs Java 17"):
+        find_java()
+
+
+def test_missing_java_is_refused(tmp_path, monkeypatch):
+    monkeypatch.delenv("JAVA_HOME", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(JavaError, match="java not found"):
+        find_java()
+
+
+def test_free_port_pair_gives_two_free_ports_starting_even():
+    p = free_port_pair()
+    assert p % 2 == 0
+    for q in (p, p + 1):
+        with socket.socket() as s:
+            s.bind(("", q))
+
+
+def test_free_port_pair_differs_while_one_is_held():
+    p = free_port_pair()
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
+        s.bind(("", p + 1))
+        s.listen()
+        for _ in range(20):
+            assert free_port_pair() != p  # p + 1 is taken, so p does not qualify

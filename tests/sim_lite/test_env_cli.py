@@ -1,0 +1,56 @@
+"""`firebrigade sim run` and `firebrigade bench sim` end to end (small runs)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from tools.cli import main
+
+
+def test_sim_run_json_and_picture(maps_dir, tmp_path, capsys) -> None:
+    png = tmp_path / "end.png"
+    code = main(["sim", "run", "--map", str(maps_dir / "test"), "--strategy", "adf", "--ignite", "953,940",
+                 "--brigades", "2", "--steps", "60", "--png", str(png), "--every", "30", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["strategy"] == "adf" and out["brigades"] == 2 and out["steps"] <= 60
+    assert {"legacy", "rsl21", "score", "reward_sum", "reward_parts", "fieryness_counts"} <= set(out)
+    assert sum(out["fieryness_counts"]) == 37 and out["extinguish_accepted"] > 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "end_t030.png").is_file()
+
+
+def test_sim_run_human_output(maps_dir, capsys) -> None:
+    assert main(["sim", "run", "--map", str(maps_dir / "test"), "--strategy", "extinguish_easiest",
+                 "--ignite", "254", "--steps", "30"]) == 0
+    text = capsys.readouterr().out
+    assert "legacy score" in text and "RSL21 score" in text and "fieryness 0-8" in text
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--map", "no-such-map", "--strategy", "adf"], "not found"),
+        (["--strategy", "nope"], "unknown strategy"),
+        (["--strategy", "adf", "--ignite", "12345678"], "not a building"),
+        (["--qtable", "missing.json"], "Q-table"),
+        (["--strategy", "adf", "--every", "5"], "--every"),
+    ],
+)
+def test_sim_run_bad_input_is_one_line(maps_dir, capsys, argv, message) -> None:
+    if "--map" not in argv:
+        argv = ["--map", str(maps_dir / "test"), *argv]
+    assert main(["sim", "run", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_bench_sim_json(maps_dir, capsys) -> None:
+    assert main(["bench", "sim", "--maps", str(maps_dir), "--steps", "20", "--repeat", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    t = out["targets"]
+    assert {"sakae_free_burn_s", "test_episode_s", "sakae_speedup_vs_java", "test_episode_speedup_vs_kernel"} <= set(t)
+    ep = out["test_episode_2_brigades"]
+    assert ep["total_s"] >= ep["fire_s"] > 0 and ep["choose_calls"] > 0

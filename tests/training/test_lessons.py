@@ -1,0 +1,118 @@
+"""Lessons are generated deterministically from the seed and have the conditions seed §4.4 lists."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agent.fireview import FireConfig
+from sim_lite.city import BUILDING
+from tools import training
+
+
+def _digest(maps: list[training.LessonMap]) -> list:
+    return [(m.index, m.city.building_xy.tobytes(), m.city.floors.tobytes(), m.city.code.tobytes(),
+             m.placement) for m in maps]
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5, 6])
+def test_lesson_is_deterministic_and_seed_dependent(number):
+    spec = training.lesson_spec(number)
+    a, b = training.build_lesson(spec, 3), training.build_lesson(spec, 3)
+    assert _digest(a) == _digest(b)
+    c = training.build_lesson(spec, 4)
+    assert _digest(a) != _digest(c)
+
+
+def test_a_lesson_is_four_maps_with_several_placements_each():
+    maps = training.build_lesson(training.lesson_spec(3), 0)
+    assert sorted({m.index for m in maps}) == [0, 1, 2, 3]
+    assert len(maps) == 16
+    # Play order: every map once, then every map again with the next placement.
+    assert [m.index for m in maps[:8]] == [0, 1, 2, 3, 0, 1, 2, 3]
+    assert len({id(m.city) for m in maps}) == 4
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fire_and_civilian_counts(seed):
+    for spec in training.LESSONS:
+        for m in training.build_lesson(spec, seed):
+            p = m.placement
+            lo, hi = spec.fires
+            assert lo <= len(p.fires) <= hi
+            assert len(set(p.fires)) == len(p.fires)
+            clo, chi = spec.civilians
+            assert clo <= len(p.civilians) <= chi
+            assert not set(p.civilians) & set(p.fires)
+            assert (m.city.building_urn[list(p.fires)] == BUILDING).all()
+            assert (m.city.code[list(p.fires)] == 0).all()  # wooden: they burn
+    assert training.lesson_spec(1).fires == (1, 1)
+    assert training.lesson_spec(1).civilians == (0, 0) and training.lesson_spec(2).civilians == (0, 0)
+    assert training.lesson_spec(3).civilians == (1, 1)
+    assert training.lesson_spec(4).civilians[1] > 1
+
+
+def test_several_fires_start_at_different_times_in_different_parts():
+    for m in training.build_lesson(training.lesson_spec(2), 0):
+        p = m.placement
+        steps = [d for d, _ in p.ignite_at]
+        assert steps[0] == 0 and len(p.fires) >= 2
+        assert len(steps) >= 2, "several fires must ignite at different steps (different fieriness)"
+        assert p.hold_until > max(steps)
+        xy = m.city.building_xy[list(p.fires)]
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
+        extent = np.ptp(m.city.building_xy, axis=0).max()
+        assert d.min() > 0.3 * extent, "fires should start in different parts of the city"
+
+
+def test_civilian_placed_next_to_a_fire():
+    for m in training.build_lesson(training.lesson_spec(3), 0):
+        xy = m.city.building_xy
+        civ = xy[m.placement.civilians[0]]
+        nearest_fire = min(np.linalg.norm(xy[f] - civ) for f in m.placement.fires)
+        assert nearest_fire < 60000.0  # within a few lots
+
+
+def test_distance_and_tank_limits_come_in_lessons_5_and_6():
+    kernel = FireConfig()
+    for spec in training.LESSONS:
+        cfg = spec.fire_config()
+        if spec.number < 5:
+            assert cfg.max_distance >= training.UNLIMITED
+        else:
+            assert cfg.max_distance == kernel.max_distance
+        if spec.number < 6:
+            assert cfg.tank_maximum >= training.UNLIMITED
+        else:
+            assert cfg.tank_maximum == kernel.tank_maximum
+        assert cfg.max_water_per_step == kernel.max_water_per_step
+
+
+def test_staged_ignition_lights_the_late_fires():
+    m = training.build_lesson(training.lesson_spec(2), 0)[0]
+    late = [(d, b) for d, bs in m.placement.ignite_at if d > 0 for b in bs]
+    seen = {}
+
+    class Watch:
+        name = "watch"
+
+        def choose(self, view, me):
+            for _, b in late:
+                seen.setdefault(b, None)
+                if view.fieryness[b] in (1, 2, 3) and seen[b] is None:
+                    seen[b] = view.time
+            return None
+
+    training.play_episode(m, Watch(), 1)
+    assert late and all(t is not None and t >= d for (d, b), t in zip(late, (seen[b] for _, b in late), strict=True))
+
+
+@pytest.mark.parametrize("text,expected", [("1-6", [1, 2, 3, 4, 5, 6]), ("3", [3]), ("1,3-4", [1, 3, 4])])
+def test_parse_lessons(text, expected):
+    assert training.parse_lessons(text) == expected
+
+
+@pytest.mark.parametrize("text", ["0", "7", "a-b", "5-2", ""])
+def test_parse_lessons_rejects(text):
+    with pytest.raises(ValueError):
+        training.parse_lessons(text)

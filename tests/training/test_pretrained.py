@@ -1,0 +1,39 @@
+"""The shipped table loads with today's feature definitions and re-evaluates to the same numbers."""
+
+from __future__ import annotations
+
+import pytest
+
+from agent.decision.features import FeatureBins
+from agent.decision.qtable import QTable
+from tools import evaluation
+from tools.cmd_evaluate import default_qtable
+
+
+@pytest.fixture(scope="module")
+def pretrained() -> QTable:
+    return QTable.load(default_qtable())  # raises QTableError if the feature definition or layout changed
+
+
+def test_pretrained_loads_with_current_features_and_says_how_it_was_made(pretrained):
+    assert pretrained.bins == FeatureBins.default()
+    prov = pretrained.provenance
+    assert prov["made_by"] == "firebrigade train"
+    assert isinstance(prov["seed"], int)
+    assert [lesson["lesson"] for lesson in prov["lessons"]] == [1, 2, 3, 4, 5, 6]
+    assert prov["hyperparameters"]["alpha"] == pytest.approx(0.7)
+    assert "check" in prov, "the shipped table carries its own re-evaluation figures"
+
+
+def _check(table: QTable, spec: dict) -> dict:
+    ev = evaluation.evaluate(table, spec["scenarios"], seeds=spec["seeds"], strategies=spec["strategies"])
+    return ev.results_json()
+
+
+def test_pretrained_reevaluates_deterministically(pretrained):
+    spec = pretrained.provenance["check"]
+    first = _check(pretrained, spec)
+    assert first == _check(pretrained, spec), "same seeds must give the same numbers"
+    # And the numbers recorded when the table was made: a change here means sim_lite or the decision module
+    # no longer plays this table as it did (regenerate it: `firebrigade train --seed <its seed> --check --out qtables/pretrained.npz`).
+    assert first["results"] == spec["results"]

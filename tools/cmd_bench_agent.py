@@ -1,0 +1,95 @@
+"""`firebrigade bench agent`: the live agent's per-step cost and world-build time, beside the bare parse."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tools.cli import UsageError
+
+REPO = Path(__file__).resolve().parent.parent
+#: Targets of issue 5: p50 per step on the test-map trace, and the Sakae world build (decoded message → world).
+STEP_P50_TARGET_MS = 0.3
+SAKAE_BUILD_TARGET_MS = 30.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--traces", type=Path, default=REPO.parent / "shared" / "traces",
+                   help="folder of rcrs-trace/1 files (default ../shared/traces)")
+    p.add_argument("--maps", type=Path, default=REPO.parent / "shared" / "maps",
+                   help="folder holding sakae/ and sakae-fire-era/ (default ../shared/maps)")
+    p.add_argument("--passes", type=int, default=5, help="passes over each trace (default 5)")
+    p.add_argument("--strategy", default="extinguish_nearest_to_me", help="target strategy to decide with")
+    p.add_argument("--no-sakae", action="store_true", help="skip the synthesised Sakae world")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+    from tools import agent_bench as ab
+
+    if args.strategy not in STRATEGY_NAMES or args.strategy == "random":
+        raise UsageError(f"strategy must be one of {', '.join(n for n in STRATEGY_NAMES if n != 'random')}")
+    if not args.traces.is_dir():
+        raise UsageError(f"no trace folder {args.traces}")
+    traces = sorted(args.traces.glob("*-firebrigade-*.jsonl.gz"))
+    if not traces:
+        raise UsageError(f"no *-firebrigade-*.jsonl.gz traces in {args.traces}")
+    say = (lambda msg: print(msg, file=sys.stderr)) if not args.json else (lambda msg: None)
+
+    steps, builds = [], []
+    for i, path in enumerate(traces, 1):
+        say(f"[{i}/{len(traces)}] {path.name}")
+        t = ab.time_steps(path, lambda: make_strategy(args.strategy), passes=max(1, args.passes))
+        if t is not None:
+            steps.append(t)
+            ok_payload, _ = ab._kernel_payloads(path)
+            builds.append(ab.time_world_build(path.name.split("-")[0] + " (trace)", ok_payload))
+    if not args.no_sakae:
+        sakae = args.maps / "sakae"
+        scenario = args.maps / "sakae-fire-era" / "map" / "scenario.xml"
+        if not (sakae / "map" / "map.gml").is_file():
+            raise UsageError(f"no Sakae map at {sakae} (or pass --no-sakae)")
+        say("synthesising a Sakae KAConnectOK from the GML map")
+        payload = ab.synthesise_connect_ok(sakae, scenario if scenario.is_file() else None)
+        builds.append(ab.time_world_build("sakae (synthesised)", payload))
+        paths = ab.time_team_paths("sakae (synthesised)", payload, np.random.default_rng(0))
+    else:
+        paths = None
+
+    test_step = next((s for s in steps if s.trace.startswith("test-")), steps[0] if steps else None)
+    sakae_build = next((b for b in builds if b.map.startswith("sakae")), None)
+    verdict = {
+        "step_p50_target_ms": STEP_P50_TARGET_MS,
+        "step_p50_ok": bool(test_step and test_step.p50_ms <= STEP_P50_TARGET_MS),
+        "sakae_build_target_ms": SAKAE_BUILD_TARGET_MS,
+        "sakae_build_ok": bool(sakae_build and sakae_build.build_ms <= SAKAE_BUILD_TARGET_MS),
+    }
+    if args.json:
+        print(json.dumps({"steps": [s.to_json() for s in steps], "world_builds": [b.to_json() for b in builds],
+                          "team_paths": paths.to_json() if paths else None, **verdict}, indent=2))
+        return 0
+    print("per step (decode KASense + merge + FireView + decide + encode), ms:")
+    print(f"  {'trace':34} {'steps':>5} {'p50':>7} {'p95':>7} {'parse p50':>9} {'ratio':>6}")
+    for s in steps:
+        print(f"  {s.trace:34} {s.steps:5d} {s.p50_ms:7.3f} {s.p95_ms:7.3f} {s.bare_p50_ms:9.4f} {s.ratio_p50:6.1f}")
+    print("world from KAConnectOK, ms (best of 5):")
+    print(f"  {'map':22} {'bytes':>8} {'entities':>8} {'decode':>7} {'build':>7} {'total':>7} {'bare parse':>10}")
+    for b in builds:
+        print(f"  {b.map:22} {b.payload_bytes:8d} {b.entities:8d} {b.decode_ms:7.2f} {b.build_ms:7.2f} "
+              f"{b.total_ms:7.2f} {b.bare_parse_ms:10.2f}")
+    if paths is not None:
+        print(f"paths on {paths.map}: {paths.brigades} brigades towards one fire: first {paths.first_ms:.2f} ms "
+              f"(builds the tree), then p50 {paths.later_p50_ms:.3f} ms, p95 {paths.later_p95_ms:.3f} ms")
+    print(f"targets: step p50 <= {STEP_P50_TARGET_MS} ms: {'met' if verdict['step_p50_ok'] else 'MISSED'}; "
+          f"Sakae world build <= {SAKAE_BUILD_TARGET_MS} ms: {'met' if verdict['sakae_build_ok'] else 'MISSED'}")
+    return 0
+
+
+def register(cli) -> None:  # noqa: ANN001 - tools.cli.CommandLine
+    cli.command("bench agent", help="per-step cost of the live agent and its world-build time",
+                add_arguments=add_arguments, run=run)

@@ -1,0 +1,139 @@
+"""`firebrigade evaluate`: seed Table 1 offline — a Q-table against the fixed strategies in sim_lite.
+
+Every strategy plays the same cases (scenario, seed): the paper's two test scenarios (3 fires, 2 near the
+civilian and 1 far; 4 fires, 3 near and 1 far) on one fixed generated city (`paper-*`), on a new held-out
+generated city per seed (`heldout-*`), and on the real maps (`test-*`, `sakae-*`, and `<dir>-*` for every
+`--map DIR`). Prints the mean legacy score with its 95% t-interval as a markdown table, then the paired
+margins of the table over every strategy; `--json` prints exactly one object
+``{"results": [{"scenario", "strategy", "mean", "ci95": [lo, hi], "n"}, ...]}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agent.decision.qtable import QTable, QTableError
+from agent.decision.strategies import STRATEGY_NAMES
+from sim_lite.gml import MapError
+from tools import evaluation
+from tools.cli import UsageError
+
+
+def default_qtable() -> Path:
+    import qtables
+
+    return Path(qtables.__file__).resolve().parent / "pretrained.npz"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--qtable", type=Path, help="Q-table to evaluate (default: the shipped qtables/pretrained.npz)")
+    p.add_argument("--no-qtable", action="store_true", help="evaluate the fixed strategies only")
+    p.add_argument("--scenarios", nargs="+", metavar="NAME",
+                   help=f"scenarios (default: {' '.join(evaluation.DEFAULT_SCENARIOS)})")
+    p.add_argument("--strategies", nargs="+", metavar="NAME",
+                   help=f"strategies besides qtable (default: all of {', '.join(STRATEGY_NAMES)})")
+    p.add_argument("--seeds", type=int, default=10, help="cases (seeds) per scenario (default 10)")
+    p.add_argument("--map", type=Path, action="append", default=[], metavar="DIR",
+                   help="also evaluate on this RCRS map directory (scenarios <dirname>-3fires, -4fires); repeatable")
+    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
+    p.add_argument("--brigades", type=int, default=2, help="fire brigades per case (default 2)")
+    p.add_argument("--png-dir", type=Path, metavar="DIR",
+                   help="end-of-run city pictures per scenario and strategy (first seed), and score bars")
+    p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...]}')
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seeds < 1:
+        raise UsageError("--seeds must be ≥ 1")
+    if args.brigades < 1:
+        raise UsageError("--brigades must be ≥ 1")
+    for d in args.map:
+        if not (d / "map" / "map.gml").is_file() and not (d / "map.gml").is_file():
+            raise UsageError(f"--map {d}: no map/map.gml there (an RCRS map directory holds map/ and config/)")
+    table = None
+    if not args.no_qtable:
+        path = args.qtable or default_qtable()
+        try:
+            table = QTable.load(path)
+        except QTableError as exc:
+            raise UsageError(str(exc)) from None
+    scenarios = list(args.scenarios) if args.scenarios else list(evaluation.DEFAULT_SCENARIOS)
+    scenarios += [f"{d.name}-{layout}" for d in args.map for layout in evaluation.LAYOUTS
+                  if f"{d.name}-{layout}" not in scenarios]
+    known = evaluation.scenario_families(args.maps, args.map)
+    for sc in scenarios:
+        if sc not in known:
+            raise UsageError(f"unknown scenario {sc!r}; known: {', '.join(known)}")
+    names = list(args.strategies) if args.strategies else list(STRATEGY_NAMES)
+    for n in names:
+        if n not in STRATEGY_NAMES and n != evaluation.QTABLE:
+            raise UsageError(f"unknown strategy {n!r}; known: {', '.join(STRATEGY_NAMES)}")
+    if table is not None and evaluation.QTABLE not in names:
+        names.insert(0, evaluation.QTABLE)
+    if table is None and evaluation.QTABLE in names:
+        names.remove(evaluation.QTABLE)
+
+    total = len(scenarios) * args.seeds
+    done = [0]
+
+    def on_case(case: evaluation.Case, outcomes: list) -> None:
+        done[0] += 1
+        if not args.quiet:
+            best = max(outcomes, key=lambda o: o.score)
+            print(f"\revaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
+                  f"{best.score:.3f}        ", end="", file=sys.stderr, flush=True)
+
+    pictures: list[Path] = []
+
+    def on_end(case: evaluation.Case, strategy: str, env) -> None:
+        if args.png_dir is None or case.index != 0:
+            return
+        from sim_lite.render import render_city
+
+        path = args.png_dir / f"{case.scenario}-{strategy}.png"
+        render_city(case.city, env.last_view, path,
+                    title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
+        pictures.append(path)
+
+    try:
+        ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
+                                 extra_maps=args.map, n_brigades=args.brigades, on_case=on_case, on_end=on_end)
+    except (MapError, FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        if not args.quiet:
+            print(file=sys.stderr)
+    if args.png_dir is not None:
+        from tools import plots
+
+        for sc in scenarios:
+            rows = [(st, *_ci(ev.summary(sc, st))) for st in names]
+            pictures.append(plots.score_bars(args.png_dir / f"{sc}-scores.png", sc, rows))
+    if args.json:
+        print(json.dumps(ev.results_json()))
+        return 0
+    print(f"legacy score (A + H)·√B at the last step, mean [95% t-interval] over {args.seeds} seeds")
+    print()
+    print(ev.markdown())
+    margins = ev.margins_markdown()
+    if margins:
+        print()
+        print("paired margin of the Q-table over each strategy (same cases), mean [95% t-interval]")
+        print()
+        print(margins)
+    for p in pictures:
+        print(f"png: {p}")
+    return 0
+
+
+def _ci(s: evaluation.Summary) -> tuple[float, float, float]:
+    return s.mean, s.lo, s.hi
+
+
+def register(cli) -> None:
+    cli.command("evaluate", help="seed Table 1 in sim_lite: a Q-table against the fixed strategies",
+                add_arguments=add_arguments, run=run)

@@ -1,0 +1,119 @@
+"""`firebrigade evaluate-live`: Q-tables and fixed strategies on the real kernel (seed Table 2)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+from pathlib import Path
+
+from tools import live_eval as le
+from tools.cli import UsageError
+from tools.finetune import Progress, write_text_atomic
+
+HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rcrs-home", type=Path, default=os.environ.get("RCRS_HOME"),
+                   help="a built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME")
+    p.add_argument("--map", action="append", dest="maps", metavar="NAME|DIR",
+                   help="a map to evaluate on (repeatable; default: test)")
+    p.add_argument("--scenario", action="append", dest="scenarios", metavar="FILE",
+                   help="scenario file for the --map in the same position (default: the profile's)")
+    p.add_argument("--qtable", action="append", default=[], metavar="NAME=FILE",
+                   help="a table to play greedily, e.g. finetuned=ft.npz (repeatable)")
+    p.add_argument("--strategies", default="all",
+                   help="fixed strategies: 'all' (default), 'none', or a comma list of "
+                        + ", ".join(le.STRATEGY_NAMES))
+    p.add_argument("--seeds", type=int, default=3, help="runs per (map, contender): seeds 1..N (default 3)")
+    p.add_argument("--brigades", default="all", help="fire brigades to connect, or 'all' (default)")
+    p.add_argument("--think-time", type=int, dest="think_time_ms", metavar="MS",
+                   help="kernel think time per step in ms (default: the profile's)")
+    p.add_argument("--timesteps", type=int, help="steps per run (default: the profile's)")
+    p.add_argument("--runs", type=Path, help="JSONL of finished runs, appended as they end (enables --resume)")
+    p.add_argument("--resume", action="store_true", help="skip the runs already in --runs")
+    p.add_argument("--run-dir", type=Path, help="kernel logs, one folder per run (default: a temp folder)")
+    p.add_argument("--json", type=Path, metavar="FILE",
+                   help='write {"results": [{"scenario", "strategy", "mean", "ci95", "n"}], "runs": [...]}; - = stdout')
+    p.add_argument("--markdown", type=Path, metavar="FILE", help="also write the markdown table to FILE")
+    p.add_argument("--netns", action="store_true",
+                   help="run kernels and brigades in a loopback-only network namespace (Linux)")
+    p.add_argument("--stall-timeout", type=float, default=60.0, help="seconds of kernel silence = failed run")
+
+
+def _terminate_as_interrupt(signum, frame) -> None:  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.rcrs_home is None:
+        raise UsageError("--rcrs-home (or $RCRS_HOME) must name a built rcrs-server checkout")
+    rcrs_home = Path(args.rcrs_home).resolve()
+    if not rcrs_home.is_dir():
+        raise UsageError(f"--rcrs-home {rcrs_home}: no such directory")
+    if args.seeds <= 0:
+        raise UsageError(f"--seeds must be positive, got {args.seeds}")
+    if args.resume and args.runs is None:
+        raise UsageError("--resume needs --runs FILE (the runs recorded so far)")
+    maps = args.maps or ["test"]
+    scenarios = args.scenarios or []
+    if scenarios and len(scenarios) != len(maps):
+        raise UsageError(f"{len(scenarios)} --scenario for {len(maps)} --map: give one per map, or none")
+    cases = [le.LiveScenario(name=Path(m).name if not scenarios else f"{Path(m).name}/{Path(s).stem}",
+                             map=m, scenario=str(Path(s).resolve()) if scenarios else None)
+             for m, s in zip(maps, scenarios or [None] * len(maps), strict=True)]
+    if len({c.name for c in cases}) != len(cases):
+        raise UsageError("the same map/scenario is given twice")
+    brigades: int | str = args.brigades
+    if brigades != "all":
+        try:
+            brigades = int(brigades)
+        except ValueError:
+            raise UsageError(f"--brigades must be a number or 'all', got {args.brigades!r}") from None
+    try:
+        contenders = le.parse_contenders(args.qtable, "" if args.strategies == "none" else args.strategies)
+    except le.LiveEvalError as exc:
+        raise UsageError(str(exc)) from None
+
+    run_root = args.run_dir.resolve() if args.run_dir else Path(tempfile.mkdtemp(prefix="firebrigade-live-"))
+    play = le.LivePlay(rcrs_home=rcrs_home, run_root=run_root, brigades=brigades,
+                       think_time_ms=args.think_time_ms, timesteps=args.timesteps,
+                       stall_timeout=args.stall_timeout, netns=args.netns)
+    seeds = list(range(1, args.seeds + 1))
+    total = len(cases) * len(contenders) * len(seeds)
+    print(f"evaluate-live: {len(cases)} scenario(s) × {len(contenders)} contender(s) × {len(seeds)} seed(s) "
+          f"= {total} kernel runs; kernel logs in {run_root}", file=sys.stderr)
+    previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    try:
+        runs = le.run_live_evaluation(cases, contenders, seeds, play, runs_file=args.runs, resume=args.resume,
+                                      progress=Progress(total))
+    except le.LiveEvalError as exc:
+        print(f"firebrigade evaluate-live: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        kept = f"; finished runs are in {args.runs} (continue with --resume)" if args.runs else ""
+        print(f"firebrigade evaluate-live: interrupted{kept}", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+    summary = le.summarise(runs, cases, contenders)
+    table = le.markdown(summary)
+    print(table, end="")
+    if args.markdown is not None:
+        write_text_atomic(args.markdown, table)
+    if args.json is not None:
+        text = json.dumps(summary, indent=1)
+        if str(args.json) == "-":
+            print(text)
+        else:
+            write_text_atomic(args.json, text + "\n")
+    return 0
+
+
+def register(cli) -> None:
+    cli.command("evaluate-live", help=HELP, add_arguments=add_arguments, run=run)

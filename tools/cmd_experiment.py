@@ -1,0 +1,83 @@
+"""`firebrigade experiment expert-vs-newbie`: seed Table 3 and Figs 9–10 in sim_lite."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agent.decision.qtable import QTable, QTableError
+from tools import experiments
+from tools.cli import UsageError
+from tools.cmd_train import hyper_from
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=0, help="seed of the expert's curriculum and the maps (default 0)")
+    p.add_argument("--expert", type=Path, help="use this table as the expert instead of training lessons 1–5")
+    p.add_argument("--max-episodes", type=int, default=experiments.EXPERIMENT_RULE.max_episodes,
+                   help=f"episodes per learner and map at most (default {experiments.EXPERIMENT_RULE.max_episodes})")
+    p.add_argument("--plot", type=Path, metavar="DIR", help="learning curves of expert and newbie per map (PNGs)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    g = p.add_argument_group("learning (seed §5.1 defaults)")
+    h = experiments.Hyperparameters()
+    g.add_argument("--alpha", type=float, default=h.alpha, help=f"learning rate α (default {h.alpha})")
+    g.add_argument("--gamma", type=float, default=h.gamma, help=f"discount γ (default {h.gamma})")
+    g.add_argument("--epsilon-start", type=float, default=h.epsilon_start, help="newbie's first ε (default 1.0)")
+    g.add_argument("--epsilon-decay", type=float, default=h.epsilon_decay, help="ε ← ε·decay per episode (0.9)")
+    g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
+                   help=f"expert's first ε (default {h.lesson_epsilon})")
+
+
+def run(args: argparse.Namespace) -> int:
+    hyper = hyper_from(args)
+    if args.max_episodes < 1:
+        raise UsageError("--max-episodes must be ≥ 1")
+    expert = None
+    if args.expert is not None:
+        try:
+            expert = QTable.load(args.expert)
+        except QTableError as exc:
+            raise UsageError(str(exc)) from None
+    rule = experiments.Convergence(**{**experiments.EXPERIMENT_RULE.to_json(), "max_episodes": args.max_episodes})
+
+    def progress(level: str, who: str, rec) -> None:
+        if not args.quiet:
+            print(f"\r{level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}   ",
+                  end="", file=sys.stderr, flush=True)
+
+    if not args.quiet and expert is None:
+        print("training the expert (lessons 1-5) ...", file=sys.stderr, flush=True)
+    try:
+        result = experiments.expert_vs_newbie(args.seed, expert=expert, hyper=hyper, rule=rule, on_episode=progress)
+    finally:
+        if not args.quiet:
+            print(file=sys.stderr)
+    pngs = []
+    if args.plot is not None:
+        from tools import plots
+
+        for lv in result.levels:
+            series = {r.learner: [e.score for e in r.result.episodes] for r in lv.runs}
+            conv = {r.learner: r.result.converged_at for r in lv.runs}
+            pngs.append(plots.learning_curve(args.plot / f"expert-vs-newbie-{lv.level.name}.png", series,
+                                             title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions)",
+                                             converged=conv))
+    if args.json:
+        print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
+        return 0
+    print("expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions; "
+          "score = mean legacy score of the last window")
+    print()
+    print(result.markdown())
+    for p in pngs:
+        print(f"plot: {p}")
+    return 0
+
+
+def register(cli) -> None:
+    cli.command("experiment expert-vs-newbie",
+                help="seed Table 3: episodes to convergence of a lessons 1-5 table vs a zero table",
+                add_arguments=add_arguments, run=run)

@@ -1,0 +1,146 @@
+"""`firebrigade sim run`: one sim_lite episode on an RCRS map with a strategy or a Q-table, and its picture.
+
+Prints the final scores with their terms (legacy ``(A + H)·sqrt(B)`` and RSL21), the summed reward by part,
+buildings per fieryness code and the water used; ``--json`` prints the same as one object. ``--png FILE``
+draws the city at the end (and, with ``--every K``, every K steps into ``FILE`` with ``_tNNN`` added).
+The map's ``config/`` gives the fire-brigade limits, λ of the random ignitions and the number of steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tools.cli import UsageError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--map", required=True, help="RCRS map directory (holding map/map.gml and config/)")
+    p.add_argument("--scenario", help="scenario.xml to use instead of the map's own")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--strategy", help="fixed strategy name (extinguish_easiest, ..., random, adf)")
+    who.add_argument("--qtable", help="Q-table file to play greedily")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--steps", type=int, help="steps (default: the map's kernel.timesteps, else 300)")
+    p.add_argument("--brigades", type=int, help="number of fire brigades (default: the scenario's)")
+    p.add_argument("--ignite", help="extra building id(s) lit before step 1, comma-separated")
+    p.add_argument("--profile", choices=("fire_era", "head"), default="fire_era",
+                   help="misc/refuge semantics (default fire_era: fire hurts civilians)")
+    p.add_argument("--lambda", dest="lam", type=float, help="random ignitions per step (default: the map's)")
+    p.add_argument("--png", help="write a picture of the city at the end to this PNG file")
+    p.add_argument("--every", type=int, help="with --png: also draw every K steps (FILE_tNNN.png)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
+
+
+def _strategy(args: argparse.Namespace):
+    from agent.decision.strategies import make_strategy
+
+    if args.qtable:
+        from agent.decision.policy import QPolicy
+        from agent.decision.qtable import QTable, QTableError
+
+        try:
+            return QPolicy(QTable.load(args.qtable))
+        except QTableError as exc:
+            raise UsageError(str(exc)) from None
+        except OSError as exc:
+            raise UsageError(f"Q-table {args.qtable}: {exc}") from None
+    try:
+        return make_strategy(args.strategy, rng=np.random.default_rng(args.seed))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim_lite.env import FireEnv, read_map_config, run_episode
+    from sim_lite.fire import FireParams
+    from sim_lite.gml import MapError, load_map
+    from sim_lite.ignition import IgnitionParams
+
+    if args.every is not None and (args.every < 1 or not args.png):
+        raise UsageError("--every needs --png and a value ≥ 1")
+    if args.steps is not None and args.steps < 1:
+        raise UsageError("--steps must be at least 1")
+    if args.brigades is not None and args.brigades < 0:
+        raise UsageError("--brigades must not be negative")
+    try:
+        city = load_map(args.map, args.scenario)
+    except MapError as exc:
+        raise UsageError(str(exc)) from None
+    extra: list[int] = []
+    if args.ignite:
+        try:
+            extra = [int(v) for v in args.ignite.split(",") if v.strip()]
+        except ValueError:
+            raise UsageError(f"--ignite: expected comma-separated building ids, got {args.ignite!r}") from None
+        unknown = [b for b in extra if b not in set(city.building_ids.tolist())]
+        if unknown:
+            raise UsageError(f"--ignite: {unknown[0]} is not a building of {args.map}")
+    cfg_dir = Path(args.map) / "config"
+    try:
+        cfg = read_map_config(args.map)
+        params = FireParams.from_config(cfg_dir) if cfg_dir.is_dir() else FireParams()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    strategy = _strategy(args)
+    steps = args.steps or cfg.timesteps
+    lam = cfg.random_lambda if args.lam is None else args.lam
+    env = FireEnv(city, n_brigades=args.brigades, profile=args.profile, fire_config=cfg.fire_config,
+                  params=params, steps=steps, ignition=IgnitionParams(random_lambda=lam), extra_fires=extra)
+
+    render = None
+    if args.png:
+        from sim_lite.render import RenderError, render_city
+
+        def render(view, path):
+            try:
+                render_city(city, view, path)
+            except RenderError as exc:
+                raise UsageError(str(exc)) from None
+
+    png = Path(args.png) if args.png else None
+    progress = sys.stderr.isatty() and not args.json
+
+    def on_step(view, info) -> None:
+        if progress and (view.time % 10 == 0 or view.time == steps):
+            print(f"\rstep {view.time}/{steps}", end="", file=sys.stderr, flush=True)
+        if render and args.every and view.time % args.every == 0:
+            render(view, png.with_name(f"{png.stem}_t{view.time:03d}{png.suffix or '.png'}"))
+
+    result = run_episode(env, strategy, args.seed, on_step=on_step)
+    if progress:
+        print(file=sys.stderr)
+    if render:
+        render(env.last_view, png)
+    name = args.strategy or f"qtable:{args.qtable}"
+    if args.json:
+        out = {"map": str(args.map), "strategy": name, "profile": args.profile, "brigades": env.n_brigades,
+               **result.to_json()}
+        print(json.dumps(out, sort_keys=True))
+        return 0
+    s = result.score
+    counts = result.fieryness_counts
+    print(f"map {city.name}: {city.n_buildings} buildings, {env.n_brigades} brigades, "
+          f"{s['n_civilians']} civilians; strategy {name}; seed {args.seed}")
+    end = "fire out" if result.terminated else "time up"
+    print(f"steps run: {result.steps} ({end}); wall time {result.seconds:.3f} s")
+    print(f"legacy score {result.legacy:.4f} = (A {s['alive']} + H {s['health']:.4f}) × sqrt(B {s['buildings']:.4f})")
+    print(f"RSL21 score  {result.rsl21:.4f} = A {s['alive']} × exp(-5·(1 − H))")
+    parts = result.reward_parts
+    print(f"reward {result.reward_sum:.2f}: water damage {parts['water_damage']:.0f}, fiery {parts['fiery']:.0f}, "
+          f"burnt out {parts['burnt_out']:.0f}, civilians {parts['civilians']:.2f}"
+          + (f"; after the fire: {result.reward_rest:.2f}" if result.terminated else ""))
+    print("fieryness 0-8: " + " ".join(str(c) for c in counts))
+    print(f"extinguish accepted {result.extinguish_accepted}, water used {result.water_used}")
+    if png:
+        print(f"picture: {png}")
+    return 0
+
+
+def register(cli) -> None:  # noqa: ANN001 - tools.cli.CommandLine
+    cli.command("sim run", help="run one sim_lite episode with a strategy or Q-table and draw the city",
+                add_arguments=add_arguments, run=run)

@@ -1,0 +1,210 @@
+"""`firebrigade train`: the seed's lesson-by-lesson training in sim_lite, one CSV row per episode.
+
+Reads top to bottom like a training script: flags (every hyper-parameter with the paper's default), the
+curriculum loop with a progress line on stderr, then the outputs — the Q-table with its provenance
+(written after every lesson, atomically), the per-episode CSV, learning-curve PNGs and a summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from agent.decision.qtable import QTable, QTableError
+from tools import training
+from tools.cli import UsageError
+
+DEFAULT_OUT = "qtable-trained.npz"
+
+
+def add_training_flags(p: argparse.ArgumentParser) -> None:
+    """Hyper-parameters and the convergence rule, shared by `train`, `experiment` and `bench train`."""
+    h, c = training.Hyperparameters(), training.Convergence()
+    g = p.add_argument_group("learning (seed §5.1 defaults)")
+    g.add_argument("--alpha", type=float, default=h.alpha, help=f"learning rate α (default {h.alpha})")
+    g.add_argument("--gamma", type=float, default=h.gamma, help=f"discount γ (default {h.gamma})")
+    g.add_argument("--epsilon-start", type=float, default=h.epsilon_start,
+                   help=f"ε of lesson 1's first episode (default {h.epsilon_start})")
+    g.add_argument("--epsilon-decay", type=float, default=h.epsilon_decay,
+                   help=f"ε ← ε·decay after every episode (default {h.epsilon_decay})")
+    g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
+                   help=f"ε at the start of every later lesson (default {h.lesson_epsilon})")
+    g = p.add_argument_group("convergence")
+    g.add_argument("--window", type=int, default=c.window,
+                   help=f"episodes in the score moving average (default {c.window})")
+    g.add_argument("--patience", type=int, default=c.patience,
+                   help=f"episodes the average must stay in the band (default {c.patience})")
+    g.add_argument("--band", type=float, default=c.band,
+                   help=f"relative band of the moving average (default {c.band})")
+    g.add_argument("--max-episodes", type=int, default=c.max_episodes,
+                   help=f"episodes per lesson at most (default {c.max_episodes})")
+
+
+def hyper_from(args: argparse.Namespace) -> training.Hyperparameters:
+    for name in ("alpha", "gamma", "epsilon_start", "epsilon_decay", "lesson_epsilon"):
+        v = getattr(args, name)
+        if not 0.0 <= v <= 1.0:
+            raise UsageError(f"--{name.replace('_', '-')} must lie in [0, 1], got {v}")
+    return training.Hyperparameters(alpha=args.alpha, gamma=args.gamma, epsilon_start=args.epsilon_start,
+                                    epsilon_decay=args.epsilon_decay, lesson_epsilon=args.lesson_epsilon)
+
+
+def rule_from(args: argparse.Namespace) -> training.Convergence:
+    if args.window < 1 or args.patience < 0 or args.max_episodes < 1 or args.band < 0:
+        raise UsageError("--window and --max-episodes must be ≥ 1, --patience and --band ≥ 0")
+    return training.Convergence(window=args.window, patience=args.patience, band=args.band,
+                                max_episodes=args.max_episodes)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--lessons", default="1-6", help="lessons to train, e.g. 1-6, 1-5, 6 or 1,3,5 (default 1-6)")
+    p.add_argument("--seed", type=int, default=0, help="training seed: maps, placements, exploration (default 0)")
+    p.add_argument("--init", type=Path, help="start from this Q-table instead of a zero table")
+    p.add_argument("--out", type=Path, default=Path(DEFAULT_OUT),
+                   help=f"Q-table to write (default ./{DEFAULT_OUT})")
+    p.add_argument("--csv", type=Path, help="write one row per episode to this CSV file")
+    p.add_argument("--plot", type=Path, metavar="DIR", help="write learning-curve PNGs into DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON summary object instead of the table")
+    p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+    p.add_argument("--check", action="store_true",
+                   help="record a small re-evaluation (scenarios, seeds, results) in the table's provenance, "
+                        "which tests replay to prove the table still plays the same")
+    add_training_flags(p)
+
+
+class Progress:
+    """One self-overwriting line on stderr."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr is not None
+        self.lesson = ""
+
+    def start(self, spec: training.LessonSpec) -> None:
+        self.lesson = f"lesson {spec.number} ({spec.name})"
+
+    def episode(self, rec: training.EpisodeRecord) -> None:
+        if not self.enabled:
+            return
+        width = 20
+        filled = min(width, rec.episode * width // max(1, self.max_episodes))
+        bar = "#" * filled + "." * (width - filled)
+        mark = " converged" if rec.converged else ""
+        print(f"\r{self.lesson} [{bar}] ep {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}{mark}   ",
+              end="", file=sys.stderr, flush=True)
+        if rec.converged:
+            print(file=sys.stderr)
+
+    def done(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+class CsvSink:
+    """Per-episode rows streamed to a temp file beside the target, renamed into place at the end (also when
+    interrupted), so the CSV appears whole and loses at most the episode in flight."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+        self.fh = None
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, self.tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            self.fh = os.fdopen(fd, "w", encoding="utf-8", newline="")
+            self.fh.write(",".join(training.CSV_COLUMNS) + "\n")
+
+    def write(self, rec: training.EpisodeRecord) -> None:
+        if self.fh is not None:
+            self.fh.write(training.episodes_csv([rec]).split("\n", 1)[1])
+            self.fh.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.close()
+            os.replace(self.tmp, self.path)
+            self.fh = None
+
+
+def write_curves(plot_dir: Path, result: training.CurriculumResult) -> list[Path]:
+    from tools import plots
+
+    out = [plots.curriculum_curve(plot_dir / "curriculum.png",
+                                  [(f"L{r.spec.number}", [e.score for e in r.episodes], r.converged_at)
+                                   for r in result.lessons])]
+    for r in result.lessons:
+        out.append(plots.learning_curve(
+            plot_dir / f"lesson{r.spec.number}.png", {f"lesson {r.spec.number}": [e.score for e in r.episodes]},
+            title=f"lesson {r.spec.number}: {r.spec.name}", converged={f"lesson {r.spec.number}": r.converged_at}))
+    return out
+
+
+CHECK = {"scenarios": ["heldout-3fires", "heldout-4fires"], "seeds": 3,
+         "strategies": ["qtable", "extinguish_nearest_to_civilian", "random"]}
+
+
+def reevaluation_check(table: QTable) -> dict:
+    from tools import evaluation
+
+    ev = evaluation.evaluate(table, CHECK["scenarios"], seeds=CHECK["seeds"], strategies=CHECK["strategies"])
+    return {**CHECK, "results": ev.results_json()["results"]}
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        lessons = training.parse_lessons(args.lessons)
+    except ValueError as exc:
+        raise UsageError(f"--lessons: {exc}") from None
+    hyper, rule = hyper_from(args), rule_from(args)
+    table = None
+    if args.init is not None:
+        try:
+            table = QTable.load(args.init)
+        except QTableError as exc:
+            raise UsageError(str(exc)) from None
+    progress = Progress(not args.quiet)
+    progress.max_episodes = rule.max_episodes
+    sink = CsvSink(args.csv)
+
+    def on_lesson_done(result: training.CurriculumResult) -> None:
+        result.table.save(args.out)  # after every lesson: an interruption keeps the lessons done
+
+    def on_episode(rec: training.EpisodeRecord) -> None:
+        sink.write(rec)
+        progress.episode(rec)
+
+    try:
+        result = training.train_curriculum(lessons, seed=args.seed, table=table, hyper=hyper, rule=rule,
+                                           on_episode=on_episode, on_lesson_start=progress.start,
+                                           on_lesson_done=on_lesson_done)
+    finally:
+        sink.close()
+        progress.done()
+    if args.check:
+        result.table.provenance["check"] = reevaluation_check(result.table)
+    result.table.save(args.out)
+    pngs = write_curves(args.plot, result) if args.plot is not None else []
+    summary = result.to_json() | {"out": str(args.out), "csv": str(args.csv) if args.csv else None,
+                                  "plots": [str(p) for p in pngs]}
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"trained lessons {args.lessons} from seed {args.seed} in {result.seconds:.1f} s "
+          f"({len(result.episodes)} episodes)")
+    print("| lesson | name | episodes | converged at | final score | seconds |")
+    print("|---|---|---|---|---|---|")
+    for r in result.lessons:
+        conv = r.converged_at if r.converged_at is not None else f"no (cap {rule.max_episodes})"
+        print(f"| {r.spec.number} | {r.spec.name} | {len(r.episodes)} | {conv} | {r.final_score:.3f} | "
+              f"{r.seconds:.1f} |")
+    print(f"Q-table written to {args.out}")
+    for p in pngs:
+        print(f"plot: {p}")
+    return 0
+
+
+def register(cli) -> None:
+    cli.command("train", help="train the Q-table lesson by lesson in sim_lite (seed §4.4)",
+                add_arguments=add_arguments, run=run)

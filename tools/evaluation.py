@@ -1,0 +1,391 @@
+"""Evaluation (seed Table 1): a learned table against the fixed strategies, with 95% intervals.
+
+Statistics first (no simulator needed), then the paper's test scenarios and the evaluation runner.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.decision.policy import QPolicy
+from agent.decision.qtable import QTable
+from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+from agent.fireview import FireConfig
+from sim_lite.city import BUILDING, City, Scenario
+from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
+from sim_lite.gml import load_map
+from sim_lite.procgen import CityOptions, generate_city
+from tools.training import make_env, training_city_options
+
+# ---------------------------------------------------------------------------------------------------------
+# Statistics: mean and a 95% Student-t interval over seeds; paired differences for "by how much".
+
+
+def _t_pdf(x: float, df: int) -> float:
+    c = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+    return math.exp(c - (df + 1) / 2 * math.log1p(x * x / df))
+
+
+def _t_cdf_above_zero(x: float, df: int, steps: int = 2000) -> float:
+    """P(0 <= T <= x) by Simpson's rule (the density is smooth and bounded)."""
+    h = x / steps
+    s = _t_pdf(0.0, df) + _t_pdf(x, df)
+    for k in range(1, steps):
+        s += (4 if k % 2 else 2) * _t_pdf(k * h, df)
+    return s * h / 3
+
+
+def t_quantile(p: float, df: int) -> float:
+    """Upper quantile q with P(T <= q) = p (p in (0.5, 1)) of Student's t with `df` degrees of freedom."""
+    if not 0.5 < p < 1.0 or df < 1:
+        raise ValueError(f"t_quantile needs 0.5 < p < 1 and df >= 1, got p={p}, df={df}")
+    target = p - 0.5
+    lo, hi = 0.0, 1.0
+    while _t_cdf_above_zero(hi, df) < target:
+        hi *= 2.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        if _t_cdf_above_zero(mid, df) < target:
+            lo = mid
+        else:
+            hi = mid
+    return (lo + hi) / 2
+
+
+_T975_CACHE: dict[int, float] = {}
+
+
+def t975(df: int) -> float:
+    if df not in _T975_CACHE:
+        _T975_CACHE[df] = t_quantile(0.975, df)
+    return _T975_CACHE[df]
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Mean of a sample and its two-sided 95% t-interval; with one value the interval is that value."""
+
+    mean: float
+    lo: float
+    hi: float
+    n: int
+    sd: float
+
+    def to_json(self) -> dict:
+        return {"mean": self.mean, "ci95": [self.lo, self.hi], "n": self.n}
+
+
+def mean_ci95(samples: Sequence[float]) -> Summary:
+    x = np.asarray(samples, dtype=np.float64)
+    n = int(x.size)
+    if n == 0:
+        raise ValueError("mean_ci95 needs at least one value")
+    mean = float(x.mean())
+    if n == 1:
+        return Summary(mean, mean, mean, 1, 0.0)
+    sd = float(x.std(ddof=1))
+    half = t975(n - 1) * sd / math.sqrt(n)
+    return Summary(mean, mean - half, mean + half, n, sd)
+
+
+def bootstrap_ci95(samples: Sequence[float], rng: np.random.Generator, resamples: int = 4000) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean (a check on the t-interval for skewed scores)."""
+    x = np.asarray(samples, dtype=np.float64)
+    if x.size == 0:
+        raise ValueError("bootstrap_ci95 needs at least one value")
+    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
+    lo, hi = np.quantile(means, [0.025, 0.975])
+    return float(lo), float(hi)
+
+
+def paired_difference(a: Sequence[float], b: Sequence[float]) -> Summary:
+    """Mean of a − b over paired seeds with its 95% t-interval."""
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.shape != y.shape:
+        raise ValueError(f"paired samples differ in length: {x.size} vs {y.size}")
+    return mean_ci95(x - y)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The paper's test scenarios (seed §5.1): one civilian, fires near it and one far from it.
+
+EVAL_NAMESPACE = 7002  # evaluation cities and placements; training uses tools.training.TRAIN_NAMESPACE
+QTABLE = "qtable"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How many fires start next to the civilian's building and how many far from it."""
+
+    near: int
+    far: int
+
+
+LAYOUTS: dict[str, Layout] = {"3fires": Layout(2, 1), "4fires": Layout(3, 1)}
+NEAR_CANDIDATES = 6  # "near": among the 6 buildings closest to the civilian's
+FAR_QUANTILE = 0.75  # "far": among the buildings farther from the civilian than 75 % of all
+
+
+def place_paper_fires(city: City, layout: Layout, rng: np.random.Generator, n_brigades: int) -> Scenario:
+    """A scenario on `city`: one civilian in an ordinary building, `layout.near` fires among its nearest
+    buildings, `layout.far` fires in the far quarter of the city, brigades on random roads."""
+    ordinary = np.flatnonzero(city.building_urn == BUILDING)
+    if ordinary.size < NEAR_CANDIDATES + layout.far + 2:
+        raise ValueError(f"{city.name}: {ordinary.size} ordinary buildings are too few for a paper scenario")
+    xy = city.building_xy
+    # The civilian's building: away from the map edge, so its near fires can surround it.
+    centre = xy[ordinary].mean(axis=0)
+    d_centre = np.linalg.norm(xy[ordinary] - centre, axis=1)
+    inner = ordinary[d_centre <= np.quantile(d_centre, 0.6)]
+    civ = int(rng.choice(inner))
+    others = ordinary[ordinary != civ]
+    d = np.linalg.norm(xy[others] - xy[civ], axis=1)
+    order = np.argsort(d, kind="stable")
+    near = rng.choice(others[order[:NEAR_CANDIDATES]], size=layout.near, replace=False)
+    far_pool = others[d >= np.quantile(d, FAR_QUANTILE)]
+    far = rng.choice(far_pool, size=layout.far, replace=False)
+    roads = rng.choice(len(city.road_ids), size=n_brigades, replace=True)
+    ids = city.building_ids
+    return replace(
+        city.scenario,
+        fires=tuple(int(ids[b]) for b in (*near, *far)),
+        civilians=(int(ids[civ]),),
+        fire_brigades=tuple(int(city.road_ids[r]) for r in roads),
+        ambulance_teams=(),
+        police_forces=(),
+    )
+
+
+def evaluation_city_options() -> CityOptions:
+    """Held-out cities: the size of the largest training map, the same floor and material mix."""
+    return training_city_options((3, 3))
+
+
+PAPER_CITY_SEED = 0
+
+
+def paper_city() -> City:
+    """The one generated city of the `paper-*` scenarios (the seed's single sample city)."""
+    if "paper" not in _PAPER:
+        city = generate_city(np.random.default_rng([EVAL_NAMESPACE, PAPER_CITY_SEED]), evaluation_city_options())
+        city.name = "paper-city"
+        _PAPER["paper"] = city
+    return _PAPER["paper"]
+
+
+def paper_scenario(layout: Layout, n_brigades: int) -> Scenario:
+    rng = np.random.default_rng([EVAL_NAMESPACE, PAPER_CITY_SEED, layout.near, layout.far])
+    return place_paper_fires(paper_city(), layout, rng, n_brigades)
+
+
+_PAPER: dict[str, City] = {}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Scenario families and cases.
+
+
+@dataclass(eq=False)
+class Case:
+    """One scenario instance: a city with its scenario, the episode settings, the episode seed."""
+
+    scenario: str
+    index: int  # seed index within the scenario, 0-based
+    seed: int
+    city: City  # may be shared by several cases: `placement` is applied to it when the case runs
+    placement: Scenario
+    fire_config: FireConfig
+    steps: int
+
+
+@dataclass(frozen=True)
+class ScenarioFamily:
+    """A named scenario: which city (fixed, a new held-out one per seed, or a real map) and which layout."""
+
+    name: str
+    layout: Layout
+    kind: str  # "paper" (one fixed generated city), "heldout" (a new city per seed), "map" (an RCRS map)
+    map_dir: Path | None = None
+
+
+def default_maps_dir() -> Path:
+    """`../shared/maps` beside the checkout (or FIREBRIGADE_SHARED/maps), found from the package path."""
+    import os
+
+    shared = os.environ.get("FIREBRIGADE_SHARED")
+    root = Path(shared) if shared else Path(__file__).resolve().parent.parent.parent / "shared"
+    return root / "maps"
+
+
+def scenario_families(maps_dir: Path | None = None, extra_maps: Sequence[Path] = ()) -> dict[str, ScenarioFamily]:
+    out: dict[str, ScenarioFamily] = {}
+    for lname, layout in LAYOUTS.items():
+        out[f"paper-{lname}"] = ScenarioFamily(f"paper-{lname}", layout, "paper")
+        out[f"heldout-{lname}"] = ScenarioFamily(f"heldout-{lname}", layout, "heldout")
+    base = maps_dir or default_maps_dir()
+    for m in ("test", "sakae"):
+        for lname, layout in LAYOUTS.items():
+            out[f"{m}-{lname}"] = ScenarioFamily(f"{m}-{lname}", layout, "map", base / m)
+    for d in extra_maps:
+        d = Path(d)
+        for lname, layout in LAYOUTS.items():
+            out[f"{d.name}-{lname}"] = ScenarioFamily(f"{d.name}-{lname}", layout, "map", d)
+    return out
+
+
+DEFAULT_SCENARIOS = ("paper-3fires", "paper-4fires", "heldout-3fires", "heldout-4fires",
+                     "test-3fires", "test-4fires", "sakae-3fires", "sakae-4fires")
+
+_MAP_CACHE: dict[Path, City] = {}
+
+
+def _load(map_dir: Path) -> City:
+    key = map_dir.resolve()
+    if key not in _MAP_CACHE:
+        _MAP_CACHE[key] = load_map(map_dir)
+    return _MAP_CACHE[key]
+
+
+def make_cases(family: ScenarioFamily, seeds: int, n_brigades: int = 2) -> list[Case]:
+    """`seeds` cases of a family, every one reproducible from (family, seed index)."""
+    tag = zlib.crc32(family.name.encode())
+    cases = []
+    for k in range(seeds):
+        rng = np.random.default_rng([EVAL_NAMESPACE, tag, k])
+        steps, fire_config = 300, FireConfig()
+        if family.kind == "paper":
+            # One fixed generated city and layout (the seed's single sample scenario); seeds vary the episode.
+            city = paper_city()
+            placement = paper_scenario(family.layout, n_brigades)
+        elif family.kind == "heldout":
+            city = generate_city(rng, evaluation_city_options())
+            city.name = f"heldout-{k}"
+            placement = place_paper_fires(city, family.layout, rng, n_brigades)
+        else:
+            city = _load(family.map_dir)
+            cfg = read_map_config(family.map_dir)
+            steps, fire_config = cfg.timesteps, cfg.fire_config
+            placement = place_paper_fires(city, family.layout, rng, n_brigades)
+        cases.append(Case(family.name, k, int(rng.integers(0, 2**31 - 1)), city, placement, fire_config, steps))
+    return cases
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Running strategies on cases.
+
+
+def make_player(name: str, table: QTable | None, case: Case) -> Any:
+    if name == QTABLE:
+        if table is None:
+            raise ValueError("strategy 'qtable' needs a Q-table")
+        return QPolicy(table)
+    return make_strategy(name, np.random.default_rng([EVAL_NAMESPACE, case.seed, 99]))
+
+
+@dataclass
+class Outcome:
+    scenario: str
+    strategy: str
+    seed: int
+    score: float
+    result: EpisodeResult
+
+
+def run_case(case: Case, strategies: Sequence[str], table: QTable | None,
+             on_end: Callable[[Case, str, FireEnv], None] | None = None) -> list[Outcome]:
+    """Every strategy on one case, same episode seed (paired comparison)."""
+    case.city.scenario = case.placement  # the env reads the scenario once, when it is built
+    env = make_env(case.city, n_brigades=len(case.placement.fire_brigades),
+                   fire_config=case.fire_config, steps=case.steps)
+    out = []
+    for name in strategies:
+        result = run_episode(env, make_player(name, table, case), case.seed)
+        out.append(Outcome(case.scenario, name, case.seed, float(result.legacy), result))
+        if on_end is not None:
+            on_end(case, name, env)
+    return out
+
+
+@dataclass
+class Evaluation:
+    outcomes: list[Outcome]
+    scenarios: list[str]
+    strategies: list[str]
+
+    def scores(self, scenario: str, strategy: str) -> list[float]:
+        return [o.score for o in self.outcomes if o.scenario == scenario and o.strategy == strategy]
+
+    def summary(self, scenario: str, strategy: str) -> Summary:
+        return mean_ci95(self.scores(scenario, strategy))
+
+    def results_json(self) -> dict:
+        rows = []
+        for sc in self.scenarios:
+            for st in self.strategies:
+                s = self.summary(sc, st)
+                rows.append({"scenario": sc, "strategy": st, "mean": round(s.mean, 6),
+                             "ci95": [round(s.lo, 6), round(s.hi, 6)], "n": s.n})
+        return {"results": rows}
+
+    def margins(self, scenario: str, of: str = QTABLE) -> dict[str, Summary]:
+        """Paired difference `of` − every other strategy on one scenario."""
+        base = self.scores(scenario, of)
+        return {st: paired_difference(base, self.scores(scenario, st)) for st in self.strategies if st != of}
+
+    def markdown(self) -> str:
+        lines = ["| strategy | " + " | ".join(self.scenarios) + " |",
+                 "|---|" + "---|" * len(self.scenarios)]
+        for st in self.strategies:
+            cells = []
+            for sc in self.scenarios:
+                s = self.summary(sc, st)
+                cells.append(f"{s.mean:.3f} [{s.lo:.3f}, {s.hi:.3f}]")
+            lines.append(f"| {st} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+    def margins_markdown(self) -> str:
+        if QTABLE not in self.strategies:
+            return ""
+        others = [s for s in self.strategies if s != QTABLE]
+        lines = ["| qtable − strategy | " + " | ".join(self.scenarios) + " |",
+                 "|---|" + "---|" * len(self.scenarios)]
+        margins = {sc: self.margins(sc) for sc in self.scenarios}
+        for st in others:
+            cells = [f"{margins[sc][st].mean:+.3f} [{margins[sc][st].lo:+.3f}, {margins[sc][st].hi:+.3f}]"
+                     for sc in self.scenarios]
+            lines.append(f"| {st} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def evaluate(
+    table: QTable | None,
+    scenarios: Sequence[str],
+    *,
+    seeds: int = 10,
+    strategies: Sequence[str] | None = None,
+    maps_dir: Path | None = None,
+    extra_maps: Sequence[Path] = (),
+    n_brigades: int = 2,
+    on_case: Callable[[Case, list[Outcome]], None] | None = None,
+    on_end: Callable[[Case, str, FireEnv], None] | None = None,
+) -> Evaluation:
+    families = scenario_families(maps_dir, extra_maps)
+    unknown = [s for s in scenarios if s not in families]
+    if unknown:
+        raise ValueError(f"unknown scenario {unknown[0]!r}; known: {', '.join(families)}")
+    names = list(strategies) if strategies is not None else ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
+    outcomes: list[Outcome] = []
+    for sc in scenarios:
+        for case in make_cases(families[sc], seeds, n_brigades):
+            got = run_case(case, names, table, on_end)
+            outcomes.extend(got)
+            if on_case is not None:
+                on_case(case, got)
+    return Evaluation(outcomes, list(scenarios), names)

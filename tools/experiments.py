@@ -1,0 +1,137 @@
+"""Seed §5.3 / Table 3: does an "expert" (lessons 1–5) adapt to lesson-6 conditions faster than a "newbie"?
+
+Three fixed scenarios under lesson-6 conditions (kernel extinguish distance and tank), easy / medium / hard:
+more fires, more civilians and a bigger city as the level rises. On each, the expert — the table trained by
+lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are trained with SARSA until
+the convergence rule holds (`tools.training.Convergence`, here over a single scenario), and we record the
+episode of convergence and the final score (mean of the last window).
+
+ε: each learner starts as the curriculum would start it — the newbie at ``epsilon_start`` (1.0, a zero
+table knows nothing), the expert at ``lesson_epsilon`` (a later lesson). As a control, the newbie is also
+run from the expert's ε, so a faster expert cannot be explained by its ε schedule alone. Both learners
+of a map use the same exploration and simulation seeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from agent.decision.qtable import QTable
+from tools.training import (
+    Convergence,
+    Hyperparameters,
+    LessonMap,
+    LessonResult,
+    build_lesson_map,
+    lesson_rng,
+    lesson_spec,
+    train_curriculum,
+    train_on_maps,
+)
+
+EXPERIMENT_LESSON = 99  # seed-namespace tag of the experiment's maps (not a lesson the curriculum plays)
+
+
+@dataclass(frozen=True)
+class Level:
+    name: str
+    blocks: tuple[int, int]
+    fires: int
+    civilians: int
+
+
+LEVELS = (
+    Level("easy", (2, 2), 2, 1),
+    Level("medium", (3, 3), 3, 2),
+    Level("hard", (4, 3), 4, 3),
+)
+
+EXPERIMENT_RULE = Convergence(window=8, patience=8, band=0.02, max_episodes=400)
+
+
+def experiment_map(level: Level, seed: int) -> LessonMap:
+    """The level's fixed scenario: lesson-6 conditions, its own city and placement from (seed, level)."""
+    base = lesson_spec(6)
+    spec = replace(base, fires=(level.fires, level.fires), civilians=(level.civilians, level.civilians),
+                   civilians_near_fire=1, blocks=(level.blocks,), steps=300)
+    rng = lesson_rng(seed, EXPERIMENT_LESSON, LEVELS.index(level))
+    m = build_lesson_map(spec, 0, rng)[0]
+    m.city.name = f"experiment-{level.name}"
+    return m
+
+
+@dataclass
+class Run:
+    learner: str  # "expert", "newbie", "newbie-same-epsilon"
+    epsilon: float
+    result: LessonResult
+
+    def to_json(self) -> dict:
+        return {"learner": self.learner, "epsilon_start": self.epsilon, "converged_at": self.result.converged_at,
+                "episodes": len(self.result.episodes), "final_score": round(self.result.final_score, 6)}
+
+
+@dataclass
+class LevelResult:
+    level: Level
+    runs: list[Run]
+
+    def run(self, learner: str) -> Run:
+        return next(r for r in self.runs if r.learner == learner)
+
+    def to_json(self) -> dict:
+        return {"map": self.level.name, "blocks": list(self.level.blocks), "fires": self.level.fires,
+                "civilians": self.level.civilians, "runs": [r.to_json() for r in self.runs]}
+
+
+@dataclass
+class ExperimentResult:
+    seed: int
+    levels: list[LevelResult]
+    expert_provenance: dict
+
+    def to_json(self) -> dict:
+        return {"seed": self.seed, "rule": EXPERIMENT_RULE.to_json(), "maps": [lv.to_json() for lv in self.levels]}
+
+    def markdown(self) -> str:
+        lines = ["| map | expert score | expert episode of convergence | newbie score | newbie episode of convergence "
+                 "| newbie (expert's ε) score | newbie (expert's ε) episode |",
+                 "|---|---|---|---|---|---|---|"]
+        for lv in self.levels:
+            cells = []
+            for who in ("expert", "newbie", "newbie-same-epsilon"):
+                r = lv.run(who).result
+                conv = str(r.converged_at) if r.converged_at is not None else f"> {len(r.episodes)}"
+                cells += [f"{r.final_score:.3f}", conv]
+            lines.append(f"| {lv.level.name} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def expert_vs_newbie(
+    seed: int = 0,
+    *,
+    expert: QTable | None = None,
+    hyper: Hyperparameters | None = None,
+    rule: Convergence = EXPERIMENT_RULE,
+    levels: tuple[Level, ...] = LEVELS,
+    on_episode=None,
+) -> ExperimentResult:
+    hyper = hyper or Hyperparameters()
+    if expert is None:
+        expert = train_curriculum([1, 2, 3, 4, 5], seed=seed, hyper=hyper).table
+    out = []
+    for level in levels:
+        m = experiment_map(level, seed)
+        runs = []
+        for who, table, eps in (
+            ("expert", expert.copy(), hyper.lesson_epsilon),
+            ("newbie", QTable.zeros(), hyper.epsilon_start),
+            ("newbie-same-epsilon", QTable.zeros(), hyper.lesson_epsilon),
+        ):
+            # Same exploration / simulation seed stream for every learner of a map: a paired comparison.
+            rng = lesson_rng(seed, EXPERIMENT_LESSON, 10 + LEVELS.index(level))
+            cb = (lambda rec, who=who, lv=level.name: on_episode(lv, who, rec)) if on_episode else None
+            res = train_on_maps(table, [m], m.spec, hyper, rule, rng, epsilon=eps, on_episode=cb)
+            runs.append(Run(who, eps, res))
+        out.append(LevelResult(level, runs))
+    return ExperimentResult(seed, out, expert.provenance)

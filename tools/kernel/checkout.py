@@ -1,0 +1,128 @@
+"""The rcrs-server checkout a run uses: is it built, is Java there, where are a map's files."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+from tools.kernel.errors import JavaError, MapFilesError, NotABuiltCheckoutError
+
+MIN_JAVA = 17  # rcrs-server 2.x is built for Java 17 (build.gradle sourceCompatibility)
+
+# Jars the checkout's own build (`./gradlew completeBuild`) writes to jars/, one per module.
+REQUIRED_JARS = ("kernel", "rescuecore2", "standard", "gis2", "maps", "misc", "traffic3", "resq-fire",
+                 "ignition", "collapse", "clear", "sample")
+
+# Config files a run reads from the map's config/ directory.
+REQUIRED_CONFIG = ("kernel.cfg", "common.cfg", "misc.cfg", "traffic3.cfg", "resq-fire.cfg", "ignition.cfg",
+                   "collapse.cfg", "clear.cfg", "civilian.cfg", "gis.cfg")
+
+
+@dataclass(frozen=True)
+class Checkout:
+    home: Path
+
+    @property
+    def jars(self) -> Path:
+        return self.home / "jars"
+
+    @property
+    def lib(self) -> Path:
+        return self.home / "lib"
+
+    def classpath(self) -> str:
+        # Java expands "dir/*" to every jar in dir.
+        return f"{self.jars}/*{os.pathsep}{self.lib}/*"
+
+
+def open_checkout(home: str | os.PathLike[str]) -> Checkout:
+    """Check that `home` is an rcrs-server checkout built with its own tooling."""
+    path = Path(home).expanduser().resolve()
+    if not path.is_dir():
+        raise NotABuiltCheckoutError(f"RCRS_HOME {path} is not a directory")
+    if not (path / "modules" / "kernel").is_dir() and not (path / "jars").is_dir():
+        raise NotABuiltCheckoutError(f"RCRS_HOME {path} is not an rcrs-server checkout (no modules/kernel, no jars/)")
+    missing = [f"jars/{j}.jar" for j in REQUIRED_JARS if not (path / "jars" / f"{j}.jar").is_file()]
+    if not (path / "lib").is_dir() or not any((path / "lib").glob("*.jar")):
+        missing.append("lib/*.jar")
+    if missing:
+        raise NotABuiltCheckoutError(
+            f"RCRS_HOME {path} is not a built rcrs-server checkout: missing {', '.join(missing)} "
+            "(build it with its own tooling, e.g. ./gradlew completeBuild)")
+    return Checkout(path)
+
+
+def find_java() -> str:
+    """Path of the java executable (JAVA_HOME first, then PATH), checked to be Java >= MIN_JAVA."""
+    java_home = os.environ.get("JAVA_HOME")
+    candidate = str(Path(java_home) / "bin" / "java") if java_home else None
+    if not candidate or not os.access(candidate, os.X_OK):
+        candidate = shutil.which("java")
+    if not candidate:
+        raise JavaError(f"java not found (set JAVA_HOME or put Java {MIN_JAVA}+ on PATH)")
+    try:
+        proc = subprocess.run([candidate, "-version"], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise JavaError(f"could not run {candidate} -version: {exc}") from None
+    major = java_major_version(proc.stderr + proc.stdout)
+    if major is None:
+        raise JavaError(f"could not read the version of {candidate}: {proc.stderr.strip()[:200]!r}")
+    if major < MIN_JAVA:
+        raise JavaError(f"{candidate} is Java {major}; rcrs-server needs Java {MIN_JAVA} or newer")
+    return candidate
+
+
+def java_major_version(version_text: str) -> int | None:
+    """Major version from `java -version` output: '1.8.0_392' -> 8, '17.0.15' -> 17, '21' -> 21."""
+    m = re.search(r'version "(\d+)(?:\.(\d+))?', version_text)
+    if not m:
+        return None
+    first = int(m.group(1))
+    return int(m.group(2) or 0) if first == 1 else first
+
+
+@dataclass(frozen=True)
+class MapSource:
+    """A map directory laid out as rcrs-server's maps/<name>: map/map.gml, map/scenario.xml, config/*.cfg."""
+
+    name: str
+    root: Path
+
+    @property
+    def gml(self) -> Path:
+        return self.root / "map" / "map.gml"
+
+    @property
+    def scenario(self) -> Path:
+        return self.root / "map" / "scenario.xml"
+
+    @property
+    def config(self) -> Path:
+        return self.root / "config"
+
+
+def resolve_map(map_arg: str | os.PathLike[str], checkout: Checkout | None) -> MapSource:
+    """`map_arg` is a map directory, or the name of one under the checkout's maps/."""
+    path = Path(map_arg).expanduser()
+    if not path.is_dir():
+        if checkout is None or os.sep in str(map_arg):
+            raise MapFilesError(f"map directory not found: {path}")
+        path = checkout.home / "maps" / str(map_arg)
+        if not path.is_dir():
+            known = sorted(p.parent.parent.name for p in (checkout.home / "maps").glob("*/map/map.gml"))
+            raise MapFilesError(f"no map named {map_arg!r} in {checkout.home / 'maps'}"
+                                + (f" (have: {', '.join(known)})" if known else ""))
+    path = path.resolve()
+    if path.name == "map" and (path / "map.gml").is_file() and (path.parent / "config").is_dir():
+        path = path.parent  # the map/ folder itself was given
+    source = MapSource(path.name, path)
+    missing = [str(p.relative_to(path)) for p in (source.gml,) if not p.is_file()]
+    missing += [f"config/{c}" for c in REQUIRED_CONFIG if not (source.config / c).is_file()]
+    if missing:
+        raise MapFilesError(f"map {path} lacks {', '.join(missing)} (expected the layout of rcrs-server's "
+                            "maps/<name>: map/map.gml and config/*.cfg)")
+    return source
