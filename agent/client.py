@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 AGENT_NAME = "firebrigade.agent"
 PROTOCOL_VERSION = 2
 READ_CHUNK = 1 << 16
+PROGRESS_EVERY = 50  # steps between progress lines (on_event)
 
 #: End reasons and the exit code each maps to (the CLI returns the worst one).
 EXIT_CODES: dict[str, int] = {
@@ -44,6 +45,7 @@ EXIT_CODES: dict[str, int] = {
     "stalled": 5,  # no frame within the stall timeout
     "protocol-error": 6,  # a malformed frame or message from the kernel
     "connect-failed": 7,  # nobody listening / handshake never completed
+    "agent-error": 8,  # a bug in this agent ended a brigade (logged with its traceback)
 }
 
 
@@ -159,8 +161,9 @@ class _Connection:
 class _Team:
     """State shared by the brigades of one run: the world, the team order, the policy, the reward."""
 
-    def __init__(self, policy: Any) -> None:
+    def __init__(self, policy: Any, say: Callable[[str], None]) -> None:
         self.policy = policy
+        self.say = say
         self.world: WorldModel | None = None
         self.team: list[int] = []
         self.rewarded_times: set[int] = set()
@@ -182,6 +185,8 @@ class _Team:
             return
         self.rewarded_times.add(time)
         self.reward_sum += step_reward(self.world.to_fireview(self.team)).total
+        if time % PROGRESS_EVERY == 0:
+            self.say(f"step {time}: {len(self.team)} brigade(s), reward so far {self.reward_sum:g}")
 
 
 class _Recorder:
@@ -270,7 +275,7 @@ async def run_brigades(
         raise ValueError("brigades must be >= 1 or 'all'")
     started = _time.monotonic()
     say = on_event or (lambda _msg: None)
-    team = _Team(policy)
+    team = _Team(policy, say)
     results: list[BrigadeResult] = []
     tasks: list[asyncio.Task] = []
     refused: str | None = None
@@ -288,6 +293,9 @@ async def run_brigades(
             await _sense_loop(conn, brigade, team, result, first, stall_timeout)
         except _End as end:
             result.end_reason, result.detail = end.reason, end.detail
+        except Exception as exc:  # a bug of ours: end this brigade with a reason, not the whole run
+            log.exception("brigade %d failed", brigade.id)
+            result.end_reason, result.detail = "agent-error", f"{type(exc).__name__}: {exc}"
         finally:
             s = brigade.stats
             result.steps, result.commands = s.steps, dict(s.commands)
@@ -326,7 +334,7 @@ async def run_brigades(
             break
         try:
             world = team.join(reply)
-        except ProtocolError as exc:
+        except (ProtocolError, ValueError, KeyError, TypeError) as exc:  # a world we cannot build from it
             result.end_reason, result.detail = "protocol-error", f"KAConnectOK: {exc}"
             await conn.close()
             results.append(result)

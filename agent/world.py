@@ -306,16 +306,17 @@ class AreaGraph:
 class WorldModel:
     """Entities by id, typed views for the fire brigade, the road graph and the kernel config."""
 
-    def __init__(self, entities: Iterable[tuple[int, int, Mapping[int, Any]]], config: KernelConfig) -> None:
-        """`entities`: (id, type code, {property code: value}) of the initial world (defined values only)."""
+    def __init__(self, entities: Iterable[tuple[int, int, Iterable[tuple[int, bool, Any]]]],
+                 config: KernelConfig) -> None:
+        """`entities`: (id, type code, (property code, defined, value) triples) of the initial world."""
         self.config = config
         self.time = 0
         self.entities: dict[int, EntityState] = {}
         for eid, urn, props in entities:
             allowed = _ALLOWED.get(urn)
             if allowed is None:
-                continue
-            self.entities[eid] = EntityState(urn, {p: v for p, v in props.items() if p in allowed})
+                continue  # unknown entity type
+            self.entities[eid] = EntityState(urn, {p: v for p, d, v in props if d and p in allowed})
         self._build_static()
         self._civ_dirty = True
         self._civ_cache: tuple[np.ndarray, ...] | None = None
@@ -327,7 +328,7 @@ class WorldModel:
     def from_entities(entities: Iterable[Entity], config: Mapping[str, str]) -> WorldModel:
         """World from protocol `Entity` objects (a KAConnectOK's Entities) and its AgentConfig."""
         return WorldModel(
-            ((e.id, e.urn, {p[0]: p[2] for p in e.properties if p[1]}) for e in entities),
+            ((e.id, e.urn, e.properties) for e in entities),
             KernelConfig.from_strings(config),
         )
 

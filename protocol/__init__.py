@@ -2,7 +2,8 @@
 
 No sockets, no clock, no global state: bytes ⇄ frames ⇄ typed immutable messages ⇄ entities/change
 sets. Supported protobuf runtime: **5.26 – 7.x** (the message classes are built at runtime from
-``rcrs.proto``; tested on 7.37 (upb) and 5.x). Only stdlib + protobuf are imported.
+``rcrs.proto``; tested on 5.26.1, 6.33.6 and 7.37.0 with the upb backend, and 7.37.0 with the pure-Python
+one). Only stdlib + protobuf are imported.
 
 Public API (all importable from ``protocol``):
 
@@ -34,9 +35,9 @@ Messages (`protocol.messages`) — frozen dataclasses; ``msg.encode()`` payload,
   MESSAGE_CLASSES                      message URN -> class
 
 Entities (`protocol.entities`)
-  Entity(urn, id, properties)          ``get(urn) -> Property|None``, ``value(urn, default)``
-  EntityChange(urn, id, properties)    same accessors; one entity of a KASense change set
-  ChangeSet(changes, deletes)          tuples of EntityChange / entity ids
+  Entity(urn, id, properties)          NamedTuple; ``get(urn) -> Property|None``, ``value(urn, default)``
+  EntityChange(urn, id, properties)    NamedTuple, same accessors; one entity of a KASense change set
+  ChangeSet(changes, deletes)          frozen dataclass; tuples of EntityChange / entity ids
   Property(urn, defined, value)        NamedTuple; value: int | bool | tuple[int,...] (ids, flat x,y) |
                                        tuple[Edge,...] | float | bytes | Point | None (nothing on the wire)
   Edge(start_x, start_y, end_x, end_y, neighbour)    NamedTuple, mm; neighbour 0 = wall; ``passable``

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from agent.atomic import atomic_path
 
 log = logging.getLogger(__name__)
 
@@ -59,27 +60,14 @@ def load(
 def store(kind: str, key: str, arrays: dict[str, np.ndarray], directory: Path | None = None) -> Path | None:
     """Write an entry atomically. A cache that cannot be written is only a warning (the run goes on)."""
     path = cache_path(kind, key, directory)
-    tmp = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **arrays, **{_KEY_FIELD: np.array(key)})
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        tmp = None
         _prune(path.parent, kind)
         return path
     except OSError as exc:
         log.warning("cannot write cache file %s (%s)", path, exc)
         return None
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
 
 
 def _prune(directory: Path, kind: str, keep: int | None = None) -> None:

@@ -12,11 +12,11 @@ its absence is one clear `RenderError`.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from agent.atomic import atomic_path
 from agent.fireview import HP_MAX, FireView
 from sim_lite.city import GAS_STATION, HYDRANT, REFUGE, City
 
@@ -103,17 +103,11 @@ def render_city(city: City, view: FireView, path: str | os.PathLike, *, title: s
                  "severe damage", "burnt out")
         handles = [Patch(facecolor=c, edgecolor="#555555", label=n) for c, n in zip(FIERYNESS_COLOURS, names, strict=True)]
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=out.name + ".", suffix=".tmp.png", dir=out.parent)
-        os.close(fd)
         try:
-            fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
-            os.replace(tmp, out)
+            with atomic_path(out, suffix=".tmp.png") as tmp:
+                fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
         except OSError as exc:
             raise RenderError(f"{out}: cannot write the picture ({exc})") from None
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
     finally:
         plt.close(fig)
     return out

@@ -57,6 +57,10 @@ class BuildTiming:
     decode_ms: float
     build_ms: float  # WorldModel (with MapStatic and the area graph) from the decoded message
     bare_parse_ms: float
+    # The same, as CPU time of this thread: on a shared machine wall time of a 20 ms job includes
+    # time slices given to other processes, CPU time does not.
+    decode_cpu_ms: float = 0.0
+    build_cpu_ms: float = 0.0
 
     @property
     def total_ms(self) -> float:
@@ -65,7 +69,8 @@ class BuildTiming:
     def to_json(self) -> dict:
         return {"map": self.map, "payload_bytes": self.payload_bytes, "entities": self.entities,
                 "decode_ms": self.decode_ms, "build_ms": self.build_ms, "decode_plus_build_ms": self.total_ms,
-                "bare_parse_ms": self.bare_parse_ms}
+                "bare_parse_ms": self.bare_parse_ms, "decode_cpu_ms": self.decode_cpu_ms,
+                "build_cpu_ms": self.build_cpu_ms}
 
 
 def _kernel_payloads(path: Path) -> tuple[bytes | None, list[bytes]]:
@@ -81,12 +86,12 @@ def _kernel_payloads(path: Path) -> tuple[bytes | None, list[bytes]]:
     return ok, senses
 
 
-def _best_of(fn: Callable[[], object], repeats: int) -> float:
+def _best_of(fn: Callable[[], object], repeats: int, clock: Callable[[], float] = time.perf_counter) -> float:
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best * 1000.0
 
 
@@ -132,7 +137,9 @@ def time_world_build(name: str, ok_payload: bytes, repeats: int = 5) -> BuildTim
     decode_ms = _best_of(lambda: decode_message(ok_payload), repeats)
     build_ms = _best_of(lambda: WorldModel.from_connect_ok(ok), repeats)
     bare_ms = _best_of(lambda: schema.MessageProto.FromString(ok_payload), repeats)
-    return BuildTiming(name, len(ok_payload), len(ok.entities), decode_ms, build_ms, bare_ms)
+    decode_cpu = _best_of(lambda: decode_message(ok_payload), repeats, time.thread_time)
+    build_cpu = _best_of(lambda: WorldModel.from_connect_ok(ok), repeats, time.thread_time)
+    return BuildTiming(name, len(ok_payload), len(ok.entities), decode_ms, build_ms, bare_ms, decode_cpu, build_cpu)
 
 
 @dataclass

@@ -67,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
         "step_p50_target_ms": STEP_P50_TARGET_MS,
         "step_p50_ok": bool(test_step and test_step.p50_ms <= STEP_P50_TARGET_MS),
         "sakae_build_target_ms": SAKAE_BUILD_TARGET_MS,
-        "sakae_build_ok": bool(sakae_build and sakae_build.build_ms <= SAKAE_BUILD_TARGET_MS),
+        # CPU time: on a loaded machine the wall time of a 20 ms job mostly measures the other processes.
+        "sakae_build_ok": bool(sakae_build and sakae_build.build_cpu_ms <= SAKAE_BUILD_TARGET_MS),
     }
     if args.json:
         print(json.dumps({"steps": [s.to_json() for s in steps], "world_builds": [b.to_json() for b in builds],
@@ -77,16 +78,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {'trace':34} {'steps':>5} {'p50':>7} {'p95':>7} {'parse p50':>9} {'ratio':>6}")
     for s in steps:
         print(f"  {s.trace:34} {s.steps:5d} {s.p50_ms:7.3f} {s.p95_ms:7.3f} {s.bare_p50_ms:9.4f} {s.ratio_p50:6.1f}")
-    print("world from KAConnectOK, ms (best of 5):")
-    print(f"  {'map':22} {'bytes':>8} {'entities':>8} {'decode':>7} {'build':>7} {'total':>7} {'bare parse':>10}")
+    print("world from KAConnectOK, ms (best of 5; wall clock, and CPU time of the thread):")
+    print(f"  {'map':22} {'bytes':>8} {'entities':>8} {'decode':>7} {'build':>7} {'total':>7} {'bare parse':>10} "
+          f"{'decode cpu':>10} {'build cpu':>9}")
     for b in builds:
         print(f"  {b.map:22} {b.payload_bytes:8d} {b.entities:8d} {b.decode_ms:7.2f} {b.build_ms:7.2f} "
-              f"{b.total_ms:7.2f} {b.bare_parse_ms:10.2f}")
+              f"{b.total_ms:7.2f} {b.bare_parse_ms:10.2f} {b.decode_cpu_ms:10.2f} {b.build_cpu_ms:9.2f}")
     if paths is not None:
         print(f"paths on {paths.map}: {paths.brigades} brigades towards one fire: first {paths.first_ms:.2f} ms "
               f"(builds the tree), then p50 {paths.later_p50_ms:.3f} ms, p95 {paths.later_p95_ms:.3f} ms")
     print(f"targets: step p50 <= {STEP_P50_TARGET_MS} ms: {'met' if verdict['step_p50_ok'] else 'MISSED'}; "
-          f"Sakae world build <= {SAKAE_BUILD_TARGET_MS} ms: {'met' if verdict['sakae_build_ok'] else 'MISSED'}")
+          f"Sakae world build <= {SAKAE_BUILD_TARGET_MS} ms (CPU): {'met' if verdict['sakae_build_ok'] else 'MISSED'}")
     return 0
 
 

@@ -112,7 +112,8 @@ def _collect(paths: list[Path], max_frames: int) -> dict[str, list[bytes]]:
         if p.is_dir():
             files.extend(sorted(p.glob("*.jsonl.gz")))
         elif p.is_file():
-            files.append(p)
+            if p.name.endswith(".jsonl.gz"):  # a shell glob may also catch the traces' README
+                files.append(p)
         else:
             raise UsageError(f"no such trace file or directory: {p}")
     if not files:

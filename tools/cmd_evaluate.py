@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--strategies", nargs="+", metavar="NAME",
                    help=f"strategies besides qtable (default: all of {', '.join(STRATEGY_NAMES)})")
     p.add_argument("--seeds", type=int, default=10, help="cases (seeds) per scenario (default 10)")
+    p.add_argument("--first-seed", type=int, default=0,
+                   help="index of the first case (default 0); cases are numbered per scenario, disjoint sets "
+                        "of indices give disjoint held-out cities")
     p.add_argument("--map", type=Path, action="append", default=[], metavar="DIR",
                    help="also evaluate on this RCRS map directory (scenarios <dirname>-3fires, -4fires); repeatable")
     p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
@@ -47,8 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.seeds < 1:
-        raise UsageError("--seeds must be ≥ 1")
+    if args.seeds < 1 or args.first_seed < 0:
+        raise UsageError("--seeds must be ≥ 1 and --first-seed ≥ 0")
     if args.brigades < 1:
         raise UsageError("--brigades must be ≥ 1")
     for d in args.map:
@@ -90,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     pictures: list[Path] = []
 
     def on_end(case: evaluation.Case, strategy: str, env) -> None:
-        if args.png_dir is None or case.index != 0:
+        if args.png_dir is None or case.index != args.first_seed:
             return
         from sim_lite.render import render_city
 
@@ -101,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
-                                 extra_maps=args.map, n_brigades=args.brigades, on_case=on_case, on_end=on_end)
+                                 extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
+                                 on_case=on_case, on_end=on_end)
     except (MapError, FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:

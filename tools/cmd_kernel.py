@@ -44,6 +44,10 @@ def _add_kernel_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on stdout")
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def _run_kernel(args: argparse.Namespace) -> int:
     from tools.kernel import KernelError, launch
     from tools.kernel.launcher import write_result
@@ -60,8 +64,8 @@ def _run_kernel(args: argparse.Namespace) -> int:
             "use --netns to keep it on a private loopback")
     agent: subprocess.Popen | None = None
     handle = None
-    # Ctrl-C / SIGTERM: stop everything we started, then report.
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    # SIGTERM is handled like Ctrl-C: stop everything we started, then report.
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         handle = launch(args.rcrs_home, args.map, scenario=args.scenario, profile=args.profile,
                         think_time_ms=args.think_time, port=args.port, timesteps=args.timesteps,
@@ -74,10 +78,10 @@ def _run_kernel(args: argparse.Namespace) -> int:
             env = {**os.environ, "FIREBRIGADE_KERNEL_PORT": str(handle.port), "FIREBRIGADE_KERNEL_HOST": handle.host,
                    "FIREBRIGADE_KERNEL_BRIGADES": str(handle.brigades)}
             command = args.then.replace("{port}", str(handle.port))
-            say(f"  running: {command}")
             # With --json our stdout carries only the result: the agent's output goes to stderr then.
             agent = subprocess.Popen(command, shell=True, env=env, start_new_session=True,
                                      stdout=sys.stderr if args.json else None)
+            say(f"  running: {command}")
         total = args.timesteps
 
         def step(n: int, score: float | None) -> None:
@@ -163,6 +167,63 @@ def _run_scenario(args: argparse.Namespace) -> int:
     return 0
 
 
+BENCH_HELP = ("Time a short episode of our brigades on the fire-era profile and on the stock (head) profile, "
+              "side by side on this machine, and report the ratio.")
+
+
+def _add_bench_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rcrs-home", default=os.environ.get("RCRS_HOME"), help="built rcrs-server checkout")
+    p.add_argument("--map", default="test", help="map name or directory (default test)")
+    p.add_argument("--steps", type=int, default=50, help="steps per episode (default 50)")
+    p.add_argument("--strategy", default="extinguish_nearest_to_me", help="fixed strategy of our brigades")
+    p.add_argument("--profiles", default="fire-era,head", help="profiles to time, in order (default fire-era,head)")
+    p.add_argument("--no-netns", action="store_true", help="do not use a loopback-only network namespace")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from agent.client import run_brigades_sync
+    from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+    from tools.kernel import KernelError, launch
+    from tools.kernel.netns import enter_loopback_namespace
+
+    if not args.rcrs_home:
+        raise UsageError("--rcrs-home not given and RCRS_HOME not set")
+    if args.strategy not in STRATEGY_NAMES:
+        raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(STRATEGY_NAMES)}")
+    profiles = [p.strip() for p in args.profiles.split(",") if p.strip()]
+    info = sys.stderr if args.json else sys.stdout
+    rows = []
+    try:
+        if not args.no_netns:
+            enter_loopback_namespace()
+        for i, profile in enumerate(profiles, 1):
+            print(f"[{i}/{len(profiles)}] {profile}: {args.steps} steps on {args.map} ...", file=info, flush=True)
+            with launch(args.rcrs_home, args.map, profile=profile, timesteps=args.steps) as kernel:
+                policy = make_strategy(args.strategy, rng=np.random.default_rng(0))
+                summary = run_brigades_sync(kernel.host, kernel.port, kernel.brigades, policy)
+                r = kernel.wait(timeout=3600, terms=False)
+            rows.append({"profile": profile, "steps": r.steps, "startup_s": round(r.startup_s, 2),
+                         "steps_s": round(r.steps_s, 2), "s_per_step": round(r.steps_s / max(1, r.steps), 4),
+                         "brigades": summary.connected, "extinguish_sent": summary.extinguish_sent,
+                         "score": r.score})
+    except KernelError as exc:
+        print(f"firebrigade bench kernel: error: {exc}", file=sys.stderr)
+        return 1
+    base = rows[-1]["s_per_step"] if rows else 0.0
+    for row in rows:
+        row["step_time_vs_last"] = round(row["s_per_step"] / base, 3) if base else None
+    if args.json:
+        print(json.dumps({"map": args.map, "steps": args.steps, "runs": rows}))
+    else:
+        for row in rows:
+            print(f"{row['profile']:>9}: start-up {row['startup_s']:6.1f} s, {row['s_per_step'] * 1000:7.1f} ms/step "
+                  f"({row['step_time_vs_last']:.3f} x {rows[-1]['profile']}), {row['brigades']} brigades, "
+                  f"{row['extinguish_sent']} extinguish commands, score {row['score']}")
+    return 0
+
+
 def register(cli) -> None:
     cli.command("kernel", help=KERNEL_HELP, add_arguments=_add_kernel_arguments, run=_run_kernel)
     cli.command("kernel-scenario", help=SCENARIO_HELP, add_arguments=_add_scenario_arguments, run=_run_scenario)
+    cli.command("bench kernel", help=BENCH_HELP, add_arguments=_add_bench_arguments, run=_run_bench)

@@ -12,7 +12,9 @@ from tools.cli import UsageError
 
 
 def _add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("files", nargs="+", metavar="FILE", type=Path, help="rcrs-trace/1 files (.jsonl.gz)")
+    p.add_argument("files", nargs="+", metavar="FILE", type=Path,
+                   help="rcrs-trace/1 files (*.jsonl.gz) or directories holding them; other files given "
+                        "(e.g. a README caught by a shell glob) are skipped with a note")
     p.add_argument("--json", action="store_true", help="print one JSON document instead of the text report")
     p.add_argument("--quiet", "-q", action="store_true", help="text report: verdict lines only")
 
@@ -36,14 +38,35 @@ def _print_text(r: TraceCheck, quiet: bool) -> None:
         print(f"  seq {f.seq} ({f.dir}): {f.reason}")
 
 
+TRACE_SUFFIX = ".jsonl.gz"
+
+
+def _trace_files(paths: list[Path]) -> tuple[list[Path], list[Path]]:
+    """(trace files to check, other files skipped)."""
+    files: list[Path] = []
+    skipped: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            files.extend(sorted(p.glob(f"*{TRACE_SUFFIX}")))
+        elif not p.exists():
+            raise UsageError(f"no such trace file: {p}")
+        elif p.name.endswith(TRACE_SUFFIX):
+            files.append(p)
+        else:
+            skipped.append(p)
+    if not files:
+        raise UsageError(f"no trace files (*{TRACE_SUFFIX}) among {', '.join(map(str, paths))}")
+    return files, skipped
+
+
 def _run(args: argparse.Namespace) -> int:
-    missing = [str(f) for f in args.files if not f.is_file()]
-    if missing:
-        raise UsageError(f"no such trace file: {missing[0]}")
+    files, skipped = _trace_files(args.files)
+    for p in skipped:
+        print(f"firebrigade: skipping {p}: not a trace file (*{TRACE_SUFFIX})", file=sys.stderr)
     results = []
-    for i, path in enumerate(args.files, start=1):
+    for i, path in enumerate(files, start=1):
         if args.json:
-            print(f"[{i}/{len(args.files)}] {path.name}", file=sys.stderr)
+            print(f"[{i}/{len(files)}] {path.name}", file=sys.stderr)
         r = check_trace(path)
         results.append(r)
         if not args.json:
@@ -59,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     canonical = sum(r.canonical_only for r in results)
     if args.json:
         print(json.dumps({
-            "ok": not bad, "files": len(results), "frames": total, "byte_identical": identical,
+            "ok": not bad, "files": len(results), "skipped": [str(p) for p in skipped], "frames": total, "byte_identical": identical,
             "canonical_only": canonical, "first_failure": first, "results": [r.to_json() for r in results],
         }, indent=2))
     else:

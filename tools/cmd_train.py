@@ -33,6 +33,8 @@ def add_training_flags(p: argparse.ArgumentParser) -> None:
                    help=f"ε ← ε·decay after every episode (default {h.epsilon_decay})")
     g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
                    help=f"ε at the start of every later lesson (default {h.lesson_epsilon})")
+    g.add_argument("--validate", action="store_true",
+                   help="keep each lesson's table with the best greedy score on its own scenarios")
     g = p.add_argument_group("convergence")
     g.add_argument("--window", type=int, default=c.window,
                    help=f"episodes in the score moving average (default {c.window})")
@@ -50,7 +52,8 @@ def hyper_from(args: argparse.Namespace) -> training.Hyperparameters:
         if not 0.0 <= v <= 1.0:
             raise UsageError(f"--{name.replace('_', '-')} must lie in [0, 1], got {v}")
     return training.Hyperparameters(alpha=args.alpha, gamma=args.gamma, epsilon_start=args.epsilon_start,
-                                    epsilon_decay=args.epsilon_decay, lesson_epsilon=args.lesson_epsilon)
+                                    epsilon_decay=args.epsilon_decay, lesson_epsilon=args.lesson_epsilon,
+                                    validate=getattr(args, "validate", False))
 
 
 def rule_from(args: argparse.Namespace) -> training.Convergence:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.decision.actions import ACTIONS
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
 from agent.decision.strategies import STRATEGY_NAMES, make_strategy
@@ -168,24 +169,45 @@ def evaluation_city_options() -> CityOptions:
     return training_city_options((3, 3))
 
 
-PAPER_CITY_SEED = 0
+CHOICE_SPREAD = 0.5  # the paper city: the four paper actions' scores differ by at least this on both layouts
+PAPER_CANDIDATES = 40
 
 
 def paper_city() -> City:
-    """The one generated city of the `paper-*` scenarios (the seed's single sample city)."""
-    if "paper" not in _PAPER:
-        city = generate_city(np.random.default_rng([EVAL_NAMESPACE, PAPER_CITY_SEED]), evaluation_city_options())
-        city.name = "paper-city"
-        _PAPER["paper"] = city
-    return _PAPER["paper"]
+    """The one generated city of the `paper-*` scenarios, like the seed's single sample scenario: the first
+    evaluation city (k = 0, 1, …) on which the choice of fire matters for both layouts — the four fixed paper
+    actions' scores (one episode each) spread by at least `CHOICE_SPREAD` — so `paper-*` is a scenario that
+    separates strategies, as the seed's Table 1 does. Deterministic; found once per process."""
+    if "paper" in _PAPER:
+        return _PAPER["paper"]
+    chosen = None
+    for k in range(PAPER_CANDIDATES):
+        city = generate_city(np.random.default_rng([EVAL_NAMESPACE, k]), evaluation_city_options())
+        city.name = f"paper-city-{k}"
+        chosen = chosen or (city, k)
+        spreads = []
+        for layout in LAYOUTS.values():
+            case = Case("probe", 0, 0, city, _paper_placement(city, k, layout, 2), FireConfig(), 300)
+            scores = [o.score for o in run_case(case, list(ACTIONS), None)]
+            spreads.append(max(scores) - min(scores))
+        if min(spreads) >= CHOICE_SPREAD:
+            chosen = (city, k)
+            break
+    _PAPER["paper"], _PAPER["k"] = chosen[0], chosen[1]
+    return chosen[0]
+
+
+def _paper_placement(city: City, k: int, layout: Layout, n_brigades: int) -> Scenario:
+    rng = np.random.default_rng([EVAL_NAMESPACE, k, layout.near, layout.far])
+    return place_paper_fires(city, layout, rng, n_brigades)
 
 
 def paper_scenario(layout: Layout, n_brigades: int) -> Scenario:
-    rng = np.random.default_rng([EVAL_NAMESPACE, PAPER_CITY_SEED, layout.near, layout.far])
-    return place_paper_fires(paper_city(), layout, rng, n_brigades)
+    city = paper_city()
+    return _paper_placement(city, _PAPER["k"], layout, n_brigades)
 
 
-_PAPER: dict[str, City] = {}
+_PAPER: dict[str, Any] = {}
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -253,11 +275,11 @@ def _load(map_dir: Path) -> City:
     return _MAP_CACHE[key]
 
 
-def make_cases(family: ScenarioFamily, seeds: int, n_brigades: int = 2) -> list[Case]:
-    """`seeds` cases of a family, every one reproducible from (family, seed index)."""
+def make_cases(family: ScenarioFamily, seeds: int, n_brigades: int = 2, first_seed: int = 0) -> list[Case]:
+    """Cases `first_seed` … `first_seed + seeds − 1` of a family, each reproducible from (family, seed index)."""
     tag = zlib.crc32(family.name.encode())
     cases = []
-    for k in range(seeds):
+    for k in range(first_seed, first_seed + seeds):
         rng = np.random.default_rng([EVAL_NAMESPACE, tag, k])
         steps, fire_config = 300, FireConfig()
         if family.kind == "paper":
@@ -373,6 +395,7 @@ def evaluate(
     maps_dir: Path | None = None,
     extra_maps: Sequence[Path] = (),
     n_brigades: int = 2,
+    first_seed: int = 0,
     on_case: Callable[[Case, list[Outcome]], None] | None = None,
     on_end: Callable[[Case, str, FireEnv], None] | None = None,
 ) -> Evaluation:
@@ -383,7 +406,7 @@ def evaluate(
     names = list(strategies) if strategies is not None else ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
     outcomes: list[Outcome] = []
     for sc in scenarios:
-        for case in make_cases(families[sc], seeds, n_brigades):
+        for case in make_cases(families[sc], seeds, n_brigades, first_seed):
             got = run_case(case, names, table, on_end)
             outcomes.extend(got)
             if on_case is not None:

@@ -16,15 +16,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from agent.decision.actions import ACTIONS
 from agent.decision.qtable import QTable
+from agent.decision.strategies import make_strategy
 from tools.training import (
     Convergence,
     Hyperparameters,
     LessonMap,
     LessonResult,
     build_lesson_map,
+    episode_score,
     lesson_rng,
     lesson_spec,
+    play_episode,
     train_curriculum,
     train_on_maps,
 )
@@ -47,17 +51,32 @@ LEVELS = (
 )
 
 EXPERIMENT_RULE = Convergence(window=8, patience=8, band=0.02, max_episodes=400)
+CHOICE_SPREAD = 0.5  # a map qualifies when the four paper actions' scores differ by at least this much
+CANDIDATES = 40
+
+
+def choice_spread(m: LessonMap) -> float:
+    """max − min legacy score of the four fixed paper actions on the map (one episode each, seed 0)."""
+    scores = [episode_score(play_episode(m, make_strategy(a), 0)) for a in ACTIONS]
+    return max(scores) - min(scores)
 
 
 def experiment_map(level: Level, seed: int) -> LessonMap:
-    """The level's fixed scenario: lesson-6 conditions, its own city and placement from (seed, level)."""
+    """The level's fixed scenario: lesson-6 conditions, drawn from (seed, level, k) for k = 0, 1, …; the
+    first candidate on which the choice of fire matters (`choice_spread` ≥ `CHOICE_SPREAD`) is taken, so the
+    experiment measures learning and not a map that every policy wins (or loses) alike."""
     base = lesson_spec(6)
     spec = replace(base, fires=(level.fires, level.fires), civilians=(level.civilians, level.civilians),
                    civilians_near_fire=1, blocks=(level.blocks,), steps=300)
-    rng = lesson_rng(seed, EXPERIMENT_LESSON, LEVELS.index(level))
-    m = build_lesson_map(spec, 0, rng)[0]
-    m.city.name = f"experiment-{level.name}"
-    return m
+    first = None
+    for k in range(CANDIDATES):
+        rng = lesson_rng(seed, EXPERIMENT_LESSON, 1000 * (LEVELS.index(level) + 1) + k)
+        m = build_lesson_map(spec, 0, rng)[0]
+        m.city.name = f"experiment-{level.name}"
+        first = first or m
+        if choice_spread(m) >= CHOICE_SPREAD:
+            return m
+    return first
 
 
 @dataclass

@@ -436,7 +436,10 @@ def _open_run(req: FinetuneRequest) -> tuple[FinetuneState, QTable]:
 
     if state.table_sha256 is None:
         pending.unlink(missing_ok=True)  # an episode-1 commit that never reached its commit point
-        table = _load_table(Path(state.settings.qtable_in))
+        start = Path(state.settings.qtable_in)
+        if not start.is_file() or sha256_of(start) != state.settings.qtable_in_sha256:
+            raise FinetuneError(f"the starting table {start} is missing or changed since the run began")
+        table = _load_table(start)
         table.epsilon.current = state.epsilon
     else:
         if pending.exists() and sha256_of(pending) == state.table_sha256:

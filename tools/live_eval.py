@@ -28,7 +28,7 @@ import numpy as np
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.strategies import STRATEGY_NAMES, make_strategy
-from tools.evaluation import mean_ci95
+from tools.evaluation import mean_ci95, paired_difference
 from tools.finetune import EpisodeFailed, EpisodeOutcome, Progress, format_duration, write_text_atomic
 
 log = logging.getLogger(__name__)
@@ -225,7 +225,29 @@ def summarise(runs: Sequence[LiveRun], scenarios: Sequence[LiveScenario] | None 
                             "building_term": b.mean,
                             "extinguish_commands": float(np.mean([r.extinguish_commands for r in mine]))})
     return {"world": "rcrs-server (live kernel, fire-era profile)", "results": results,
-            "runs": [asdict(r) for r in runs]}
+            "paired": paired(runs, sc_order, c_order), "runs": [asdict(r) for r in runs]}
+
+
+def paired(runs: Sequence[LiveRun], scenarios: Sequence[str], names: Sequence[str]) -> list[dict]:
+    """Each contender minus the first one (the reference), seed by seed: the kernel's randomness (which
+    ignitions, which civilians a collapse buries) is shared by a seed, so the paired difference shows what
+    the contender changed with much less noise than two separate means. Score and building term √B."""
+    if not names:
+        return []
+    reference = names[0]
+    out = []
+    for sc in scenarios:
+        ref = {r.seed: r for r in runs if r.scenario == sc and r.strategy == reference}
+        for name in names[1:]:
+            mine = {r.seed: r for r in runs if r.scenario == sc and r.strategy == name}
+            seeds = sorted(set(ref) & set(mine))
+            if not seeds:
+                continue
+            d = paired_difference([mine[k].score for k in seeds], [ref[k].score for k in seeds])
+            db = paired_difference([mine[k].building_term for k in seeds], [ref[k].building_term for k in seeds])
+            out.append({"scenario": sc, "strategy": name, "reference": reference, **d.to_json(),
+                        "building_term": {"mean": db.mean, "ci95": [db.lo, db.hi]}})
+    return out
 
 
 def markdown(summary: dict) -> str:
@@ -249,6 +271,18 @@ def markdown(summary: dict) -> str:
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     lines.append("Legacy score (A + H)·√B of the kernel's last step; ± is the half-width of the 95% t-interval.")
+    building = [f"{sc}: " + ", ".join(f"{n} {cell[(sc, n)]['building_term']:.3f}" for n in names if (sc, n) in cell)
+                for sc in scenarios]
+    lines.append("Building term √B (what fire-fighting moves on today's server), mean: " + "; ".join(building))
+    pairs = summary.get("paired") or []
+    if pairs:
+        lines += ["", f"Paired by seed, minus {pairs[0]['reference']}:", "",
+                  "| scenario | contender | Δ score | Δ √B | n |", "|---|---|---|---|---|"]
+        for d in pairs:
+            lo, hi = d["ci95"]
+            blo, bhi = d["building_term"]["ci95"]
+            lines.append(f"| {d['scenario']} | {d['strategy']} | {d['mean']:+.3f} [{lo:+.3f}, {hi:+.3f}] | "
+                         f"{d['building_term']['mean']:+.3f} [{blo:+.3f}, {bhi:+.3f}] | {d['n']} |")
     return "\n".join(lines) + "\n"
 
 

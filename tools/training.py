@@ -3,28 +3,36 @@
 Read top to bottom: hyper-parameters (the paper's defaults), the convergence criterion, the six lessons and
 how their maps are generated from a seed, one episode, one lesson, the whole curriculum.
 
-**Lessons.** Each lesson is a scenario set of four generated maps (seed §5.1), every map drawn from the
-training seed, so a curriculum is reproducible from one number and never shares a city with evaluation
-(`tools.evaluation` draws its cities from another seed namespace). Conditions grow lesson by lesson:
+**Lessons.** Each lesson is a scenario set of four generated maps (seed §5.1), drawn from the training seed,
+so a curriculum is reproducible from one number and never shares a city with evaluation (`tools.evaluation`
+draws its cities from another seed namespace). On each map four placements of the lesson's fires, civilians
+and brigade starts are drawn, and the 16 scenarios are played in turn (every map, then every map again with
+the next placement …). Conditions grow lesson by lesson:
 
 1. one fire;
 2. several fires in different parts of the city (spread apart by farthest-point choice) at different
-   fieriness: they ignite at different steps and the brigades are held until the last has lit, so at the
-   brigades' first decision the oldest fire has burnt for several steps and the youngest just started;
-3. as 2, plus one civilian, placed near one of the fires (so protecting it is a choice that matters);
-4. as 2, plus several civilians, some near fires, some anywhere;
+   fieriness: they ignite at different steps and the brigades are held until the last has lit (and at least
+   `preburn` steps), so at the brigades' first decision the oldest fire has burnt for several steps;
+3. as 2, plus one civilian, placed next to one of the fires (so protecting it is a choice that matters);
+4. as 2, plus several civilians, one next to a fire, the others anywhere;
 5. as 4, with the kernel's extinguish distance (`fire.extinguish.max-distance`, 50 m), so brigades must move;
 6. as 5, with the kernel's tank (`fire.tank.maximum` 15000), so brigades must go and refill.
 
 Before lesson 5 the extinguish distance is unlimited, and before lesson 6 the tank never runs dry (both as
-`FireConfig` values far beyond any map), exactly the seed's order of difficulty.
+`FireConfig` values far beyond any map), the seed's order of difficulty. Fires start in wooden buildings.
 
-**Convergence** (the seed's "end condition of each training phase"): a lesson has converged at episode e
-when, over the last `window` episodes (e − window + 1 … e), (a) the greedy policy — the argmax action of every
-one of the 270 states — did not change, and (b) on every map of the lesson the scores of those episodes lie
-within `score_band` of each other (max − min). Training then stops; if it never holds, the lesson stops at
-`max_episodes` and is recorded as not converged. Maps are played in turn (episode e uses map (e − 1) mod 4), so
-a window covers every map more than once.
+**Convergence** (the seed's "end condition of each training phase"): with K = `window` (16, one round of
+the lesson's scenarios, so the average is free of the scenario mix) and P = `patience` (16), a lesson has
+converged at episode e when the K-episode moving averages of the score ending at e − P … e all lie within
+``band · max(1, |m_e|)`` of each other (band 2 %). If that never holds the lesson stops at `max_episodes`
+and is recorded as not converged. "Greedy policy unchanged" is deliberately not part of the rule: with
+α = 0.7 the argmax of near-equivalent actions (several actions naming the same building) keeps flipping
+even at ε ≈ 1e-5 in every lesson — measured — so it would never hold; the CSV's `policy_changed` column
+still reports it per episode.
+
+**Validation** (``Hyperparameters.validate``, off by default): after every round the greedy table is scored
+once on each of the lesson's scenarios, and the lesson hands on the table of its best validation (α = 0.7
+makes the table mostly its newest samples). Measured: it did not improve held-out scores, so it is opt-in.
 
 **Score** of an episode is the kernel's legacy score at its last step, (A + H)·√B. A lesson without civilians
 has A = H = 0 and a legacy score of 0 whatever the brigades do, so there the building factor √B (the legacy
@@ -46,7 +54,7 @@ import tempfile
 import time
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +89,7 @@ class Hyperparameters:
     epsilon_decay: float = EPSILON_DECAY  # ε ← ε · 0.9 per episode, seed §5.1
     lesson_epsilon: float = 0.5  # ε restarts here in lessons after the first
     epsilon_floor: float = 0.0
+    validate: bool = False  # keep the lesson's table with the best greedy validation score (see docstring)
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -155,6 +164,7 @@ class LessonSpec:
     tank_limited: bool
     steps: int  # episode length (the kernel's 300 is used where brigades must move and refill)
     preburn: int = 8  # brigades start no earlier than this step: the first fire has spread a little
+    second_fire_near: float = 0.5  # with civilians: chance that a second fire starts next to the first one
     blocks: tuple[tuple[int, int], ...] = ((2, 2), (3, 2), (2, 3), (3, 3))  # city size of maps 1..4
     n_brigades: int = 2
 
@@ -327,9 +337,6 @@ def draw_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Pl
         delays = [0] + sorted(int(rng.integers(1, spec.max_ignition_delay + 1)) for _ in fires[1:])
     else:
         delays = [0] * len(fires)
-    ignite_at: dict[int, list[int]] = {}
-    for b, d in zip(fires, delays, strict=True):
-        ignite_at.setdefault(d, []).append(b)
     n_civ = int(rng.integers(spec.civilians[0], spec.civilians[1] + 1))
     safe = ordinary[~np.isin(ordinary, fires)]
     civilians: list[int] = []
@@ -338,6 +345,14 @@ def draw_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Pl
             civilians.append(near(xy, fires[c % len(fires)], safe, rng))
         else:
             civilians.append(int(rng.choice(safe)))
+    if civilians and len(fires) >= 2 and spec.civilians_near_fire and rng.random() < spec.second_fire_near:
+        # A second fire next to the first civilian: a civilian caught between fires, as in the seed's tests.
+        free = wooden[~np.isin(wooden, fires) & ~np.isin(wooden, civilians)]
+        if free.size:
+            fires[-1] = near(xy, civilians[0], free, rng)
+    ignite_at: dict[int, list[int]] = {}
+    for b, d in zip(fires, delays, strict=True):
+        ignite_at.setdefault(d, []).append(b)
     starts = rng.choice(len(city.road_ids), size=spec.n_brigades, replace=True)
     return Placement(
         ignite_at=tuple((d, tuple(v)) for d, v in sorted(ignite_at.items())),
@@ -472,6 +487,8 @@ class LessonResult:
     converged_at: int | None
     final_score: float  # mean score of the last window's episodes
     seconds: float
+    validations: list[tuple[int, float]] = field(default_factory=list)  # (episode, greedy score)
+    kept: int | None = None  # episode whose table was kept (best greedy validation), None: the last
 
     def to_json(self) -> dict:
         return {
@@ -481,6 +498,8 @@ class LessonResult:
             "converged_at": self.converged_at,
             "final_score": self.final_score,
             "seconds": round(self.seconds, 3),
+            "validations": [[e, round(v, 6)] for e, v in self.validations],
+            "kept_table_of_episode": self.kept,
         }
 
 
@@ -499,12 +518,28 @@ def train_on_maps(
     first_global_episode: int = 1,
     on_episode: EpisodeCallback | None = None,
 ) -> LessonResult:
-    """SARSA on `maps` in turn until the convergence rule holds or `rule.max_episodes` is reached."""
+    """SARSA on `maps` in turn until the convergence rule holds or `rule.max_episodes` is reached.
+
+    With ``hyper.validate``, after every round over the maps (and at the end) the greedy table is scored
+    on every map once (`validation_score`), and the lesson hands on the table of the best validation, so a
+    last unlucky update (α = 0.7 keeps 70 % of the newest sample) cannot throw a good policy away."""
     started = time.perf_counter()
     learner = Sarsa(table, hyper.alpha, hyper.gamma, epsilon, rng, hyper.epsilon_floor, hyper.epsilon_decay)
     tracker = ConvergenceTracker(rule)
     records: list[EpisodeRecord] = []
+    validations: list[tuple[int, float]] = []
+    best: tuple[float, int, np.ndarray] | None = None
     before = policy_signature(table)
+
+    def validate(episode: int) -> None:
+        nonlocal best
+        v = validation_score(table, maps)
+        validations.append((episode, v))
+        if best is None or v > best[0] + 1e-9:
+            best = (v, episode, table.values.copy())
+
+    if hyper.validate:
+        validate(0)
     for episode in range(1, rule.max_episodes + 1):
         m = maps[(episode - 1) % len(maps)]
         eps = learner.epsilon
@@ -530,11 +565,27 @@ def train_on_maps(
         records.append(rec)
         if on_episode is not None:
             on_episode(rec)
+        if hyper.validate and (done or episode % len(maps) == 0 or episode == rule.max_episodes):
+            validate(episode)
         if done:
             break
     k = min(rule.window, len(records))
     final = float(np.mean([r.score for r in records[-k:]])) if records else 0.0
-    return LessonResult(spec, records, tracker.converged_at, final, time.perf_counter() - started)
+    kept = None
+    if best is not None and best[1] != len(records):
+        table.values[:] = best[2]
+        kept = best[1]
+    return LessonResult(spec, records, tracker.converged_at, final, time.perf_counter() - started,
+                        validations, kept)
+
+
+VALIDATION_SEED = 12345
+
+
+def validation_score(table: QTable, maps: Sequence[LessonMap]) -> float:
+    """Mean episode score of the greedy table (no learning) over the maps, one fixed seed each."""
+    policy = QPolicy(table)
+    return float(np.mean([episode_score(play_episode(m, policy, VALIDATION_SEED + k)) for k, m in enumerate(maps)]))
 
 
 @dataclass

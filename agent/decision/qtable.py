@@ -15,7 +15,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.atomic import atomic_write
 from agent.decision.actions import ACTIONS
 from agent.decision.features import FEATURE_DEFINITION, FEATURE_LAYOUT, NUM_ACTIONS, NUM_STATES, FeatureBins
 
@@ -116,18 +116,7 @@ class QTable:
             raise QTableError(f"Q-table {path}: not saved, metadata is not JSON ({exc})") from None
         buf = io.BytesIO()
         np.savez(buf, q=self.values, meta=np.array(meta))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(buf.getvalue())
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return atomic_write(path, buf.getvalue())
 
     @staticmethod
     def load(path: str | os.PathLike, expect_bins: FeatureBins | None = None) -> QTable:

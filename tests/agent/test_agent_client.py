@@ -190,3 +190,18 @@ def test_a_failing_strategy_rests_instead_of_dropping_the_brigade(traces_dir):
     s, report = asyncio.run(go())
     assert report.ok and report.commands["AKRest"] > 0
     assert s.exit_code == 0 and s.brigades[0].decision_errors > 0
+
+
+def test_connect_ok_without_fire_config_is_reported():
+    async def script(reader, writer, connect):
+        ok = ok_for(connect)
+        cfg = {k: v for k, v in ok.config.items() if k != "fire.tank.maximum"}
+        from protocol.entities import Config
+
+        writer.write(frame(m.KAConnectOK(request_id=ok.request_id, agent_id=ok.agent_id, entities=ok.entities,
+                                         config=Config(cfg))))
+        await writer.drain()
+        await reader.read(1 << 16)
+
+    s = asyncio.run(run_against(script))
+    assert s.exit_code == EXIT_CODES["protocol-error"] and "fire.tank.maximum" in s.reason

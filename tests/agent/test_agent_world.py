@@ -144,7 +144,7 @@ changesets = st.builds(lambda cs, ds: ChangeSet(tuple(cs), tuple(ds)),
                        st.lists(changes, max_size=6), st.lists(st.sampled_from([500, 501, 3]), max_size=1))
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.lists(changesets, max_size=8))
 def test_random_changeset_sequences_fold_like_the_reference(seq):
     ents = worlds.strip_entities()

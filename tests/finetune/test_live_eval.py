@@ -117,3 +117,16 @@ def test_live_play_uses_a_fresh_kernel_per_run_and_a_greedy_table(tmp_path, tabl
     greedy = runner.calls[0]["policy"]
     assert isinstance(greedy, QPolicy) and greedy.learner is None
     np.testing.assert_array_equal(QTable.load(table).values, 0.0)  # evaluation never changes a table
+
+
+def test_paired_differences_remove_the_shared_seed_noise(tmp_path, table):
+    contenders = le.parse_contenders([f"finetuned={table}"], "adf")
+    runs = le.run_live_evaluation([le.LiveScenario("test", "test")], contenders, [1, 2, 5], ScriptedPlay())
+    summary = le.summarise(runs, [le.LiveScenario("test", "test")], contenders)
+    (pair,) = summary["paired"]
+    # adf scores 2 + seed/100 and the table 3 + seed/100: the seed part cancels exactly.
+    assert pair["strategy"] == "adf" and pair["reference"] == "finetuned" and pair["n"] == 3
+    assert pair["mean"] == pytest.approx(-1.0) and pair["ci95"] == pytest.approx([-1.0, -1.0])
+    assert pair["building_term"]["mean"] == pytest.approx(-1 / 3)
+    md = le.markdown(summary)
+    assert "| test | adf | -1.000 [-1.000, -1.000] | -0.333 [-0.333, -0.333] | 3 |" in md

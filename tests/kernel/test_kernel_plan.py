@@ -75,7 +75,7 @@ def test_an_unbuilt_checkout_is_named_with_what_is_missing(fake_home):
     (fake_home / "jars" / "resq-fire.jar").unlink()
     for p in (fake_home / "lib").iterdir():
         p.unlink()
-    with pytest.raises(NotABuiltCheckoutError, match=r"missing jars/resq-fire\.jar, lib/\*\.jar.*gradlew"):
+    with pytest.raises(NotABuiltCheckoutError, match=r"missing jars/resq-fire\.jar, lib/\*\.jar.*own tooling"):
         plan_run(fake_home, "test")
     with pytest.raises(NotABuiltCheckoutError, match="not a directory"):
         plan_run(fake_home / "nowhere", "test")
@@ -151,3 +151,29 @@ def test_free_port_pair_differs_while_one_is_held():
         s.listen()
         for _ in range(20):
             assert free_port_pair() != p  # p + 1 is taken, so p does not qualify
+
+
+def test_kernel_log_is_read_incrementally_line_by_line(tmp_path):
+    from tools.kernel.launcher import ComponentLog, KernelLog
+
+    path = tmp_path / "kernel.log"
+    log = KernelLog(path)
+    assert log.update().steps == 0 and not log.up  # no file yet
+    with open(path, "w") as f:
+        f.write("INFO kernel : Listening for connections on port 40000\n"
+                "INFO kernel : Waiting for all agents, simulators and viewers to connect.\n"
+                "INFO kernel : Timestep 1 complete\nDEBUG kernel : Score: 5.9\nINFO kernel : Timestep 2 comp")
+    assert log.update().up and log.steps == 1 and log.scores == [5.9]
+    with open(path, "a") as f:  # the rest of a line written in two pieces
+        f.write("lete\nDEBUG kernel : Score: 5.5\nINFO kernel : Kernel has shut down\n")
+    log.update()
+    assert (log.steps, log.scores, log.shut_down, log.start_failed) == (2, [5.9, 5.5], True, False)
+    assert log.tail(1) == "INFO kernel : Kernel has shut down"
+
+    out = tmp_path / "civilian.out"
+    out.write_text("INFO launcher : success\nINFO launcher : success\nINFO launcher : failed: No more agents\n")
+    clog = ComponentLog(out).update()
+    assert clog.connected == 2 and not clog.crashed
+    with open(out, "a") as f:
+        f.write('Exception in thread "Thread-0" java.lang.IllegalArgumentException\n')
+    assert clog.update().crashed

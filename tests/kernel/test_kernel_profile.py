@@ -34,6 +34,7 @@ def test_fire_era_selects_legacy_score_fast_steps_and_ignitions():
     assert 0 < int(v[THINK_TIME][0]) < 1000  # faster than the stock 1 s sleep per step
     assert 0 < int(v[CONNECT_TIME][0]) < 300000  # shorter than the stock 5 minutes
     assert float(v[IGNITION_LAMBDA][0]) > 1e-3  # HEAD ships 1e-6, i.e. no random fires
+    assert v["collapse.create-road-blockages"] == ["false"]  # nobody of ours clears blockades
 
 
 def test_head_profile_changes_nothing_of_the_map_config():
@@ -50,7 +51,7 @@ def test_run_settings_come_after_the_profile_and_win():
     run = RunSettings(**{**RUN.__dict__, "think_time_ms": 250, "ignition_lambda": 0.0, "seed": 7})
     v = config_values(overlay_entries(prof, run))
     assert v[THINK_TIME] == ["250"]
-    assert v[IGNITION_LAMBDA] == ["0.0"]
+    assert v[IGNITION_LAMBDA] == ["1e-12"]  # 0 would kill the ignition simulator (Poisson mean must be > 0)
     assert v[PORT] == ["40002"] and v[TIMESTEPS] == ["300"]
     assert v["random.seed"] == ["7"]
     assert v["kernel.host"] == ["127.0.0.1"]
@@ -64,6 +65,11 @@ def test_overlay_text_parses_back_to_the_same_entries():
     text = overlay_text(prof, RUN)
     assert parse_cfg(text) == overlay_entries(prof, RUN)
     assert "kernel.commandcollectors +: rescuecore2.standard.kernel.StandardCommandCollector" in text
+
+
+def test_negative_ignition_rate_is_refused():
+    with pytest.raises(KernelError, match="ignition rate must be >= 0"):
+        RunSettings(**{**RUN.__dict__, "ignition_lambda": -0.1}).entries()
 
 
 @pytest.mark.parametrize("line", ["no separator here", ": value without key", "key:", "two words: x"])

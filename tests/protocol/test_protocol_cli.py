@@ -46,6 +46,19 @@ def test_trace_check_names_the_first_failing_frame(tmp_path: Path, trace_files: 
 def test_trace_check_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["trace", "check", str(tmp_path / "nope.jsonl.gz")]) == 2
     assert "no such trace file" in capsys.readouterr().err
+    (tmp_path / "README.md").write_text("not a trace")
+    assert main(["trace", "check", str(tmp_path / "README.md")]) == 2
+    assert "no trace files" in capsys.readouterr().err
+
+
+def test_trace_check_skips_non_trace_files_of_a_glob(tmp_path: Path, trace_files: list[Path],
+                                                     capsys: pytest.CaptureFixture) -> None:
+    readme = tmp_path / "README.md"  # what `trace check ../shared/traces/*` also picks up
+    readme.write_text("# traces")
+    assert main(["trace", "check", "-q", str(readme), str(trace_files[0])]) == 0
+    captured = capsys.readouterr()
+    assert "skipping" in captured.err and "README.md" in captured.err
+    assert f"{trace_files[0].name}: OK" in captured.out
 
 
 def test_bench_protocol_reports_ratios(trace_files: list[Path], capsys: pytest.CaptureFixture) -> None:

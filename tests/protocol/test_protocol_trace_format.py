@@ -124,3 +124,14 @@ def test_streaming_reader(trace_files: list[Path]) -> None:
     with TraceReader(trace_files[0]) as r:
         first = next(iter(r))
     assert first.seq == 0 and first.dir == TO_KERNEL
+
+
+def test_check_counts_frames_equal_only_up_to_map_entries(tmp_path: Path) -> None:
+    """A repeated map entry (legal protobuf: the last one wins) re-encodes shorter but to an equal message."""
+    rest = AKRest(5, 9).encode()
+    duplicated = rest + bytes.fromhex("12 07 08 8e 04 12 02 48 09")  # Time again, same value
+    frame = len(duplicated).to_bytes(4, "big") + duplicated
+    path = _write_lines(tmp_path / "dup.jsonl.gz", [HEADER, _frame_line(0, frame), _frame_line(1, AKRest(5, 9).frame())])
+    r = check_trace(path)
+    assert r.ok and r.frames == 2 and r.byte_identical == 1 and r.canonical_only == 1
+

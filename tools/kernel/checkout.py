@@ -13,7 +13,7 @@ from tools.kernel.errors import JavaError, MapFilesError, NotABuiltCheckoutError
 
 MIN_JAVA = 17  # rcrs-server 2.x is built for Java 17 (build.gradle sourceCompatibility)
 
-# Jars the checkout's own build (`./gradlew completeBuild`) writes to jars/, one per module.
+# Jars the checkout's own build writes to jars/, one per module.
 REQUIRED_JARS = ("kernel", "rescuecore2", "standard", "gis2", "maps", "misc", "traffic3", "resq-fire",
                  "ignition", "collapse", "clear", "sample")
 
@@ -52,7 +52,7 @@ def open_checkout(home: str | os.PathLike[str]) -> Checkout:
     if missing:
         raise NotABuiltCheckoutError(
             f"RCRS_HOME {path} is not a built rcrs-server checkout: missing {', '.join(missing)} "
-            "(build it with its own tooling, e.g. ./gradlew completeBuild)")
+            "(build it with its own tooling, as its README describes)")
     return Checkout(path)
 
 

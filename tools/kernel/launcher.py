@@ -21,10 +21,12 @@ import socket
 import subprocess
 import tempfile
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from agent.atomic import atomic_write
 from sim_lite.city import Scenario
 from tools.kernel.checkout import Checkout, MapSource, find_java, open_checkout, resolve_map
 from tools.kernel.errors import ComponentConnectError, KernelError, KernelRunError, ScenarioError
@@ -40,6 +42,7 @@ log = logging.getLogger(__name__)
 OVERLAY = "firebrigade.cfg"
 POLL_S = 0.05  # how often the logs are looked at while waiting for an event in them
 STOP_GRACE_S = 5.0
+WATCH_GRACE_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -85,10 +88,11 @@ log4j.additivity.kernel=false
 """
 
 _KERNEL_UP = "Waiting for all agents, simulators and viewers to connect"
-_STEP_DONE = re.compile(r"^INFO kernel\s*: Timestep (\d+) complete", re.M)
-_SCORE = re.compile(r"^DEBUG kernel\s*: Score: (\S+)", re.M)
+_STEP_DONE = re.compile(r"INFO kernel\s*: Timestep (\d+) complete")
+_SCORE = re.compile(r"DEBUG kernel\s*: Score: (\S+)")
 _SHUT_DOWN = "Kernel has shut down"
-_SUCCESS = "INFO launcher : success"  # LaunchComponents, once per connected instance
+_SUCCESS = "INFO launcher : success"
+_CRASH = "Exception in thread"  # a component thread died (the process may live on, useless)  # LaunchComponents, once per connected instance
 _START_FAIL = "Couldn't start kernel"
 _PORT_IN_USE = "Address already in use"
 
@@ -107,6 +111,7 @@ class KernelResult:
     scores: list[float]
     wall_time_s: float  # launch() to the end of the run
     startup_s: float  # launch() until everything but our brigades was connected
+    steps_s: float  # from then until the kernel's last step was logged (brigades connecting included)
     run_dir: str
     kernel_log: str
     game_log: str
@@ -127,34 +132,71 @@ class KernelResult:
 
 
 class LogTail:
-    """Reads a growing log file incrementally."""
+    """Reads a growing log file line by line, incrementally; keeps the last lines for error messages."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, keep: int = 200) -> None:
         self.path = path
-        self.text = ""
+        self.recent: deque[str] = deque(maxlen=keep)
         self._pos = 0
+        self._partial = b""
 
-    def poll(self) -> str:
+    def new_lines(self) -> list[str]:
         try:
             with open(self.path, "rb") as f:
                 f.seek(self._pos)
-                new = f.read()
+                chunk = f.read()
         except FileNotFoundError:
-            return ""
-        self._pos += len(new)
-        chunk = new.decode("utf-8", "replace")
-        self.text += chunk
-        return chunk
+            return []
+        self._pos += len(chunk)
+        *complete, self._partial = (self._partial + chunk).split(b"\n")
+        lines = [raw.decode("utf-8", "replace") for raw in complete]
+        self.recent.extend(lines)
+        return lines
 
     def tail(self, lines: int = 25) -> str:
-        self.poll()
-        return "\n".join(self.text.splitlines()[-lines:])
+        self.new_lines()
+        return "\n".join(list(self.recent)[-lines:])
 
 
-def _fresh(tail: LogTail) -> str:
-    """All of the log so far (after reading what was added)."""
-    tail.poll()
-    return tail.text
+class ComponentLog(LogTail):
+    """A LaunchComponents process's output: how many instances connected, whether a thread died."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.connected = 0
+        self.crashed = False
+
+    def update(self) -> ComponentLog:
+        for line in self.new_lines():
+            self.connected += line.startswith(_SUCCESS)
+            self.crashed = self.crashed or _CRASH in line
+        return self
+
+
+class KernelLog(LogTail):
+    """The kernel's log4j file: start-up state, steps done and the score after each step."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.up = self.start_failed = self.port_in_use = self.shut_down = False
+        self.steps = 0
+        self.scores: list[float] = []
+
+    def update(self) -> KernelLog:
+        for line in self.new_lines():
+            if line.startswith("DEBUG kernel") and (m := _SCORE.match(line)):
+                self.scores.append(float(m.group(1)))
+            elif m := _STEP_DONE.match(line):
+                self.steps = int(m.group(1))
+            elif _KERNEL_UP in line:
+                self.up = True
+            elif _SHUT_DOWN in line:
+                self.shut_down = True
+            elif _START_FAIL in line:
+                self.start_failed = True
+            elif _PORT_IN_USE in line:
+                self.port_in_use = True
+        return self
 
 
 def _listening(port: int) -> bool:
@@ -297,9 +339,10 @@ class KernelHandle:
         self._connect_timeout_s = connect_timeout_s
         self._procs: dict[str, subprocess.Popen] = {}
         self._outs: dict[str, Path] = {}
-        self._kernel_log = LogTail(plan.log_dir / "kernel.log")
+        self._kernel_log = KernelLog(plan.log_dir / "kernel.log")
         self._started = time.monotonic()
         self._startup_s = 0.0
+        self._steps_s = 0.0
         self._result: KernelResult | None = None
 
     # -- start-up -----------------------------------------------------------------------------------------
@@ -323,50 +366,53 @@ class KernelHandle:
         self._spawn("kernel", self._java_argv(2048) + [
             "kernel.StartKernel", "-c", str(cfg / "kernel.cfg"), *overlay, "--nomenu", "--nogui", "--autorun"])
         # The kernel logs "Listening" just before it binds both ports; it waits for components only once it has.
-        self._wait_for("kernel", lambda: _KERNEL_UP in _fresh(self._kernel_log) and _listening(self.port),
-                       "to listen", log_path=self._kernel_log.path)
+        self._wait_for("kernel", lambda: self._kernel_log.update().up and _listening(self.port),
+                       "to listen", self._kernel_log)
         progress(f"kernel listening on port {self.port}")
         sims = [c for c in self.plan.components if c.slot_field is None]
         agents = [c for c in self.plan.components if c.slot_field is not None]
         for c in sims + agents:
             self._spawn(c.name, self._java_argv(c.heap_mb) + [
                 "rescuecore2.LaunchComponents", c.launch_arg(), "-c", str(cfg / c.config), *overlay, "--nogui"])
-        tails = {c.name: LogTail(self._outs[c.name]) for c in sims + agents}
+        logs = {c.name: ComponentLog(self._outs[c.name]) for c in sims + agents}
         for c in sims:
-            self._wait_for(c.name, lambda t=tails[c.name]: _SUCCESS in _fresh(t),
-                           "to connect", log_path=self._outs[c.name])
+            self._wait_for(c.name, lambda t=logs[c.name]: t.update().connected >= 1, "to connect", logs[c.name])
             progress(f"{c.name} simulator connected")
         for c in agents:
             n = self._slots(c)
-            self._wait_for(c.name, lambda t=tails[c.name], n=n: _fresh(t).count(_SUCCESS) >= n,
-                           f"to connect {n} agents", log_path=self._outs[c.name], may_exit=True)
+            self._wait_for(c.name, lambda t=logs[c.name], n=n: t.update().connected >= n,
+                           f"to connect {n} agents", logs[c.name], may_exit=True)
             progress(f"{n} {c.name} agents connected")
         self._startup_s = time.monotonic() - self._started
 
     def _slots(self, c: Component) -> int:
         return len(getattr(self.plan.scenario, c.slot_field or ""))
 
-    def _wait_for(self, name: str, ready: Callable[[], bool], what: str, *, log_path: Path,
+    def _wait_for(self, name: str, ready: Callable[[], bool], what: str, out: LogTail, *,
                   may_exit: bool = False) -> None:
+        """Poll until `ready()`; fail fast, with the tail of `out`, on a dead kernel or component."""
         deadline = time.monotonic() + self._connect_timeout_s
         proc = self._procs[name]
+        kernel = self._kernel_log
         while not ready():
             if self._procs["kernel"].poll() is not None:
                 raise ComponentConnectError(
                     f"the kernel exited (code {self._procs['kernel'].returncode}) while waiting for {name} {what}; "
                     f"tail of {self._outs['kernel']}:\n{LogTail(self._outs['kernel']).tail()}\n"
-                    f"tail of {self._kernel_log.path}:\n{self._kernel_log.tail()}")
-            if _START_FAIL in self._kernel_log.text:
-                why = (f"could not open port {self.port} or {self.port + 1} (in use)"
-                       if _PORT_IN_USE in self._kernel_log.text else "failed to start")
-                raise ComponentConnectError(f"the kernel {why}; tail of {self._kernel_log.path}:\n"
-                                            f"{self._kernel_log.tail()}")
+                    f"tail of {kernel.path}:\n{kernel.tail()}")
+            if kernel.update().start_failed:
+                why = (f"could not open port {self.port} or {self.port + 1} (in use)" if kernel.port_in_use
+                       else "failed to start")
+                raise ComponentConnectError(f"the kernel {why}; tail of {kernel.path}:\n{kernel.tail()}")
+            if isinstance(out, ComponentLog) and out.crashed:
+                raise ComponentConnectError(f"{name} crashed before it managed {what}; tail of {out.path}:\n"
+                                            f"{out.tail()}")
             if proc.poll() is not None and not (may_exit and ready()):
                 raise ComponentConnectError(f"{name} exited (code {proc.returncode}) before it managed {what}; "
-                                            f"tail of {log_path}:\n{LogTail(log_path).tail()}")
+                                            f"tail of {out.path}:\n{out.tail()}")
             if time.monotonic() > deadline:
                 raise ComponentConnectError(f"{name} did not manage {what} within {self._connect_timeout_s:.0f} s; "
-                                            f"tail of {log_path}:\n{LogTail(log_path).tail()}")
+                                            f"tail of {out.path}:\n{out.tail()}")
             time.sleep(POLL_S)
 
     def pids(self) -> dict[str, int]:
@@ -375,9 +421,7 @@ class KernelHandle:
 
     # -- the run --------------------------------------------------------------------------------------------
     def steps_done(self) -> int:
-        self._kernel_log.poll()
-        found = _STEP_DONE.findall(self._kernel_log.text)
-        return int(found[-1]) if found else 0
+        return self._kernel_log.update().steps
 
     def wait(self, timeout: float | None = None, *, progress: Callable[[int, float | None], None] | None = None,
              watch: subprocess.Popen | None = None, terms: bool = True) -> KernelResult:
@@ -391,23 +435,27 @@ class KernelHandle:
         deadline = None if timeout is None else time.monotonic() + timeout
         total = self.plan.settings.timesteps
         last_seen = 0
+        watch_gone = 0.0
         try:
             while True:
-                text = _fresh(self._kernel_log)
-                steps = self.steps_done()
+                klog = self._kernel_log.update()
+                steps = klog.steps
                 if progress is not None and steps != last_seen:
-                    scores = _SCORE.findall(text)
-                    progress(steps, float(scores[-1]) if scores else None)
+                    progress(steps, klog.scores[-1] if klog.scores else None)
                     last_seen = steps
-                if _SHUT_DOWN in text or steps >= total:
+                if klog.shut_down or steps >= total:
+                    self._steps_s = time.monotonic() - self._started - self._startup_s
                     break
                 kernel = self._procs["kernel"]
                 if kernel.poll() is not None:
                     raise KernelRunError(f"the kernel exited (code {kernel.returncode}) after step {steps} of {total}; "
                                          f"tail of {self._kernel_log.path}:\n{self._kernel_log.tail()}")
                 if watch is not None and watch.poll() is not None:
-                    raise KernelRunError(f"the agent command exited (code {watch.returncode}) at step {steps} of "
-                                         f"{total}, before the run ended")
+                    # The agent may see the shutdown a moment before the kernel's last lines are read.
+                    watch_gone = watch_gone or time.monotonic()
+                    if time.monotonic() - watch_gone > WATCH_GRACE_S:
+                        raise KernelRunError(f"the agent command exited (code {watch.returncode}) at step {steps} "
+                                             f"of {total}, before the run ended")
                 if deadline is not None and time.monotonic() > deadline:
                     raise KernelRunError(f"the run did not end within {timeout:.0f} s (at step {steps} of {total})")
                 time.sleep(POLL_S)
@@ -420,18 +468,18 @@ class KernelHandle:
     def _await_shutdown(self) -> None:
         """After the last step the kernel writes and closes its game log; give it a moment to do so."""
         deadline = time.monotonic() + 10.0
-        while _SHUT_DOWN not in self._kernel_log.text and time.monotonic() < deadline:
+        while not self._kernel_log.update().shut_down and time.monotonic() < deadline:
             if self._procs["kernel"].poll() is not None:
                 break
-            self._kernel_log.poll()
             time.sleep(POLL_S)
 
     def _make_result(self, terms: bool) -> KernelResult:
-        scores = [float(x) for x in _SCORE.findall(self._kernel_log.text)]
+        scores = list(self._kernel_log.update().scores)
         score = scores[-1] if scores else None
         result = KernelResult(
             score=score, steps=self.steps_done(), timesteps=self.plan.settings.timesteps, scores=scores,
-            wall_time_s=time.monotonic() - self._started, startup_s=self._startup_s, run_dir=str(self.plan.run_dir),
+            wall_time_s=time.monotonic() - self._started, startup_s=self._startup_s, steps_s=self._steps_s,
+            run_dir=str(self.plan.run_dir),
             kernel_log=str(self._kernel_log.path), game_log=self.plan.settings.log_path,
             component_logs={k: str(v) for k, v in self._outs.items()})
         if terms and score is not None:
@@ -506,9 +554,10 @@ def launch(rcrs_home: str | os.PathLike[str], map: str | os.PathLike[str], *,  #
     (and so every process it starts) into a loopback-only network namespace: connect the agent from the
     same thread. If start-up fails, everything started so far is stopped before the error is raised.
     """
+    open_checkout(rcrs_home)  # a checkout that is not built is the likelier mistake: say that first
+    java = find_java()
     if netns:
         enter_loopback_namespace()
-    java = find_java()
     attempts = 3 if port is None else 1
     for attempt in range(attempts):
         plan = plan_run(rcrs_home, map, scenario=scenario, profile=profile, think_time_ms=think_time_ms, port=port,
@@ -533,10 +582,7 @@ def launch(rcrs_home: str | os.PathLike[str], map: str | os.PathLike[str], *,  #
 
 def write_result(result: KernelResult, path: Path) -> None:
     """Atomically write the result as JSON."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as f:
-        json.dump(result.to_json(), f, indent=1)
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(result.to_json(), indent=1))
 
 
 __all__ = ["Component", "KernelHandle", "KernelResult", "LaunchPlan", "launch", "plan_run", "lay_out_run_dir",

@@ -29,6 +29,7 @@ MAP_FILE = "gis.map.file"
 SCENARIO_FILE = "gis.map.scenario"
 SEED = "random.seed"
 LEGACY_SCORE = "rescuecore2.standard.score.LegacyScoreFunction"
+NO_IGNITIONS = 1e-12  # the smallest rate the ignition simulator takes: no random fire in any real run
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,10 @@ class RunSettings:
         if self.think_time_ms is not None:
             out.append(ConfigEntry(THINK_TIME, str(self.think_time_ms)))
         if self.ignition_lambda is not None:
-            out.append(ConfigEntry(IGNITION_LAMBDA, repr(float(self.ignition_lambda))))
+            if not self.ignition_lambda >= 0:
+                raise KernelError(f"ignition rate must be >= 0, got {self.ignition_lambda}")
+            # The ignition simulator's Poisson generator refuses a mean of 0 (its thread dies): "none" is tiny.
+            out.append(ConfigEntry(IGNITION_LAMBDA, repr(max(float(self.ignition_lambda), NO_IGNITIONS))))
         if self.connect_time_ms is not None:
             out.append(ConfigEntry(CONNECT_TIME, str(self.connect_time_ms)))
         return tuple(out)

@@ -7,14 +7,13 @@ sample civilians). Police, ambulance and centre slots would make the kernel wait
 
 from __future__ import annotations
 
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
+from agent.atomic import atomic_write
 from sim_lite.city import Scenario
 from tools.kernel.errors import ScenarioError
 from tools.kernel.gmlmap import MapAreas
@@ -83,15 +82,7 @@ def scenario_xml(scenario: Scenario, comment: str = "") -> str:
 
 def write_scenario(scenario: Scenario, path: Path, comment: str = "") -> None:
     """Write atomically (temp file + rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(scenario_xml(scenario, comment))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, scenario_xml(scenario, comment))
 
 
 def check_scenario(scenario: Scenario, areas: MapAreas, *, source: str = "scenario") -> None:
