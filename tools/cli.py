@@ -82,4 +82,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Under `python -m tools.cli` this file runs as __main__, while commands raise `tools.cli.UsageError`:
+    # run the imported module's main so both name the same class.
+    from tools.cli import main as _imported_main
+
+    sys.exit(_imported_main())

@@ -15,6 +15,7 @@ import time
 from agent.decision.strategies import make_strategy
 from tools import training
 from tools.cli import UsageError
+from tools.cmd_train import add_training_flags, hyper_from, rule_from
 
 TARGET_SECONDS = 60.0
 
@@ -23,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
     p.add_argument("--lessons", default="1-6", help="lessons (default 1-6)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    add_training_flags(p)  # the same learning flags as `firebrigade train`, so the shipped command is benched
 
 
 def _timed(fn):
@@ -36,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
         lessons = training.parse_lessons(args.lessons)
     except ValueError as exc:
         raise UsageError(f"--lessons: {exc}") from None
-    result, wall, cpu = _timed(lambda: training.train_curriculum(lessons, seed=args.seed))
+    hyper, rule = hyper_from(args), rule_from(args)
+    result, wall, cpu = _timed(lambda: training.train_curriculum(lessons, seed=args.seed, hyper=hyper, rule=rule))
     per_lesson = {r.spec.number: len(r.episodes) for r in result.lessons}
 
     def replay() -> int:
@@ -51,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     played, sim_wall, sim_cpu = _timed(replay)
     out = {
         "lessons": lessons,
+        "hyperparameters": hyper.to_json(),
         "episodes": len(result.episodes),
         "train_wall_s": round(wall, 3),
         "train_cpu_s": round(cpu, 3),

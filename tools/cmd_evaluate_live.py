@@ -37,8 +37,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--runs", type=Path, help="JSONL of finished runs, appended as they end (enables --resume)")
     p.add_argument("--resume", action="store_true", help="skip the runs already in --runs")
     p.add_argument("--run-dir", type=Path, help="kernel logs, one folder per run (default: a temp folder)")
-    p.add_argument("--json", type=Path, metavar="FILE",
-                   help='write {"results": [{"scenario", "strategy", "mean", "ci95", "n"}], "runs": [...]}; - = stdout')
+    p.add_argument("--json", action="store_true",
+                   help='print one JSON object {"results": [{"scenario", "strategy", "mean", "ci95", "n"}, ...], '
+                        '"paired": [...], "runs": [...]} instead of the markdown table (as offline evaluate)')
+    p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
     p.add_argument("--markdown", type=Path, metavar="FILE", help="also write the markdown table to FILE")
     p.add_argument("--netns", action="store_true",
                    help="run kernels and brigades in a loopback-only network namespace (Linux)")
@@ -103,15 +105,14 @@ def run(args: argparse.Namespace) -> int:
 
     summary = le.summarise(runs, cases, contenders)
     table = le.markdown(summary)
-    print(table, end="")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(table, end="")
     if args.markdown is not None:
         write_text_atomic(args.markdown, table)
-    if args.json is not None:
-        text = json.dumps(summary, indent=1)
-        if str(args.json) == "-":
-            print(text)
-        else:
-            write_text_atomic(args.json, text + "\n")
+    if args.json_file is not None:
+        write_text_atomic(args.json_file, json.dumps(summary, indent=1) + "\n")
     return 0
 
 

@@ -16,8 +16,8 @@ from tools.cmd_train import hyper_from
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the expert's curriculum and the maps (default 0)")
     p.add_argument("--expert", type=Path, help="use this table as the expert instead of training lessons 1–5")
-    p.add_argument("--max-episodes", type=int, default=experiments.EXPERIMENT_RULE.max_episodes,
-                   help=f"episodes per learner and map at most (default {experiments.EXPERIMENT_RULE.max_episodes})")
+    p.add_argument("--episodes", type=int, default=experiments.BUDGET,
+                   help=f"training episodes per learner and map (default {experiments.BUDGET})")
     p.add_argument("--plot", type=Path, metavar="DIR", help="learning curves of expert and newbie per map (PNGs)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -33,15 +33,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     hyper = hyper_from(args)
-    if args.max_episodes < 1:
-        raise UsageError("--max-episodes must be ≥ 1")
+    if args.episodes < experiments.WINDOW:
+        raise UsageError(f"--episodes must be ≥ {experiments.WINDOW}")
     expert = None
     if args.expert is not None:
         try:
             expert = QTable.load(args.expert)
         except QTableError as exc:
             raise UsageError(str(exc)) from None
-    rule = experiments.Convergence(**{**experiments.EXPERIMENT_RULE.to_json(), "max_episodes": args.max_episodes})
+    rule = experiments.Convergence(**{**experiments.EXPERIMENT_RULE.to_json(), "max_episodes": args.episodes})
 
     def progress(level: str, who: str, rec) -> None:
         if not args.quiet:
@@ -61,15 +61,17 @@ def run(args: argparse.Namespace) -> int:
 
         for lv in result.levels:
             series = {r.learner: [e.score for e in r.result.episodes] for r in lv.runs}
-            conv = {r.learner: r.result.converged_at for r in lv.runs}
+            conv = {r.learner: r.converged_at for r in lv.runs}
             pngs.append(plots.learning_curve(args.plot / f"expert-vs-newbie-{lv.level.name}.png", series,
                                              title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions)",
                                              converged=conv))
     if args.json:
         print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
         return 0
-    print("expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions; "
-          "score = mean legacy score of the last window")
+    print(f"expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions, {result.budget} episodes "
+          f"each; score = mean legacy score of the last {experiments.FINAL_WINDOW} episodes; convergence = first "
+          f"episode from which the {experiments.WINDOW}-episode average stays within {experiments.TOLERANCE:.0%} "
+          "of the best final score on that map")
     print()
     print(result.markdown())
     for p in pngs:

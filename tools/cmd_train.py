@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
+from contextlib import ExitStack
 from pathlib import Path
 
+from agent.atomic import atomic_path
 from agent.decision.qtable import QTable, QTableError
+from agent.decision.reward import READINGS
 from tools import training
 from tools.cli import UsageError
 
@@ -33,6 +34,11 @@ def add_training_flags(p: argparse.ArgumentParser) -> None:
                    help=f"ε ← ε·decay after every episode (default {h.epsilon_decay})")
     g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
                    help=f"ε at the start of every later lesson (default {h.lesson_epsilon})")
+    g.add_argument("--reward", choices=sorted(READINGS), default=h.reward,
+                   help=f"reading of the seed's reward (agent/decision/reward.py; default {h.reward})")
+    g.add_argument("--average-early", action=argparse.BooleanOptionalAction, default=h.average_early,
+                   help="step max(α, 1/n) on an entry's n-th update instead of a constant α "
+                        f"(agent/decision/sarsa.py; default {h.average_early})")
     g.add_argument("--validate", action="store_true",
                    help="keep each lesson's table with the best greedy score on its own scenarios")
     g = p.add_argument_group("convergence")
@@ -53,7 +59,9 @@ def hyper_from(args: argparse.Namespace) -> training.Hyperparameters:
             raise UsageError(f"--{name.replace('_', '-')} must lie in [0, 1], got {v}")
     return training.Hyperparameters(alpha=args.alpha, gamma=args.gamma, epsilon_start=args.epsilon_start,
                                     epsilon_decay=args.epsilon_decay, lesson_epsilon=args.lesson_epsilon,
-                                    validate=getattr(args, "validate", False))
+                                    validate=getattr(args, "validate", False),
+                                    reward=getattr(args, "reward", training.Hyperparameters().reward),
+                                    average_early=getattr(args, "average_early", False))
 
 
 def rule_from(args: argparse.Namespace) -> training.Convergence:
@@ -113,10 +121,10 @@ class CsvSink:
     def __init__(self, path: Path | None) -> None:
         self.path = path
         self.fh = None
+        self._stack = ExitStack()  # holds the atomic_path: the rename happens when it closes
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-            self.fh = os.fdopen(fd, "w", encoding="utf-8", newline="")
+            tmp = self._stack.enter_context(atomic_path(path, suffix=".tmp"))
+            self.fh = open(tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed in close())
             self.fh.write(",".join(training.CSV_COLUMNS) + "\n")
 
     def write(self, rec: training.EpisodeRecord) -> None:
@@ -127,8 +135,8 @@ class CsvSink:
     def close(self) -> None:
         if self.fh is not None:
             self.fh.close()
-            os.replace(self.tmp, self.path)
             self.fh = None
+            self._stack.close()  # fsync + rename into place
 
 
 def write_curves(plot_dir: Path, result: training.CurriculumResult) -> list[Path]:

@@ -2,9 +2,14 @@
 
 Three fixed scenarios under lesson-6 conditions (kernel extinguish distance and tank), easy / medium / hard:
 more fires, more civilians and a bigger city as the level rises. On each, the expert — the table trained by
-lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are trained with SARSA until
-the convergence rule holds (`tools.training.Convergence`, here over a single scenario), and we record the
-episode of convergence and the final score (mean of the last window).
+lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are trained with SARSA for
+the same budget of episodes. Final score = mean of a learner's last `FINAL_WINDOW` episodes.
+
+**Episode of convergence** (as read off the seed's Figs 9–10, where both learners end on one plateau): the
+target is the best final score of the learners of that map; a learner has converged at the first episode
+from which its `WINDOW`-episode moving average never again falls below the target by more than
+``TOLERANCE · max(1, target)``. A learner whose curve does not stay at the target has not converged
+("> budget"). A plateau criterion alone would call a learner that fails every episode "converged".
 
 ε: each learner starts as the curriculum would start it — the newbie at ``epsilon_start`` (1.0, a zero
 table knows nothing), the expert at ``lesson_epsilon`` (a later lesson). As a control, the newbie is also
@@ -15,6 +20,8 @@ of a map use the same exploration and simulation seeds.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+
+import numpy as np
 
 from agent.decision.actions import ACTIONS
 from agent.decision.qtable import QTable
@@ -50,7 +57,11 @@ LEVELS = (
     Level("hard", (4, 3), 4, 3),
 )
 
-EXPERIMENT_RULE = Convergence(window=8, patience=8, band=0.02, max_episodes=400)
+BUDGET = 150  # episodes per learner and map
+WINDOW = 8
+FINAL_WINDOW = 16
+TOLERANCE = 0.05
+EXPERIMENT_RULE = Convergence(window=WINDOW, patience=10**9, band=0.0, max_episodes=BUDGET)  # never stops early
 CHOICE_SPREAD = 0.5  # a map qualifies when the four paper actions' scores differ by at least this much
 CANDIDATES = 40
 
@@ -79,15 +90,40 @@ def experiment_map(level: Level, seed: int) -> LessonMap:
     return first
 
 
+def final_score(scores: list[float]) -> float:
+    return float(np.mean(scores[-FINAL_WINDOW:])) if scores else 0.0
+
+
+def episode_of_convergence(scores: list[float], target: float) -> int | None:
+    """First episode from which the moving average stays within tolerance of `target` (1-based)."""
+    floor = target - TOLERANCE * max(1.0, abs(target))
+    avg = [float(np.mean(scores[max(0, i + 1 - WINDOW): i + 1])) for i in range(len(scores))]
+    at = None
+    for i in range(len(avg) - 1, WINDOW - 2, -1):
+        if avg[i] < floor:
+            break
+        at = i + 1
+    return at
+
+
 @dataclass
 class Run:
     learner: str  # "expert", "newbie", "newbie-same-epsilon"
     epsilon: float
     result: LessonResult
+    converged_at: int | None = None
+
+    @property
+    def scores(self) -> list[float]:
+        return [e.score for e in self.result.episodes]
+
+    @property
+    def final(self) -> float:
+        return final_score(self.scores)
 
     def to_json(self) -> dict:
-        return {"learner": self.learner, "epsilon_start": self.epsilon, "converged_at": self.result.converged_at,
-                "episodes": len(self.result.episodes), "final_score": round(self.result.final_score, 6)}
+        return {"learner": self.learner, "epsilon_start": self.epsilon, "converged_at": self.converged_at,
+                "episodes": len(self.result.episodes), "final_score": round(self.final, 6)}
 
 
 @dataclass
@@ -108,9 +144,11 @@ class ExperimentResult:
     seed: int
     levels: list[LevelResult]
     expert_provenance: dict
+    budget: int = BUDGET
 
     def to_json(self) -> dict:
-        return {"seed": self.seed, "rule": EXPERIMENT_RULE.to_json(), "maps": [lv.to_json() for lv in self.levels]}
+        return {"seed": self.seed, "budget": self.budget, "window": WINDOW, "tolerance": TOLERANCE,
+                "maps": [lv.to_json() for lv in self.levels]}
 
     def markdown(self) -> str:
         lines = ["| map | expert score | expert episode of convergence | newbie score | newbie episode of convergence "
@@ -119,9 +157,9 @@ class ExperimentResult:
         for lv in self.levels:
             cells = []
             for who in ("expert", "newbie", "newbie-same-epsilon"):
-                r = lv.run(who).result
-                conv = str(r.converged_at) if r.converged_at is not None else f"> {len(r.episodes)}"
-                cells += [f"{r.final_score:.3f}", conv]
+                r = lv.run(who)
+                conv = str(r.converged_at) if r.converged_at is not None else f"> {len(r.result.episodes)}"
+                cells += [f"{r.final:.3f}", conv]
             lines.append(f"| {lv.level.name} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
@@ -144,13 +182,16 @@ def expert_vs_newbie(
         runs = []
         for who, table, eps in (
             ("expert", expert.copy(), hyper.lesson_epsilon),
-            ("newbie", QTable.zeros(), hyper.epsilon_start),
-            ("newbie-same-epsilon", QTable.zeros(), hyper.lesson_epsilon),
+            ("newbie", QTable.zeros(reward=hyper.reward), hyper.epsilon_start),
+            ("newbie-same-epsilon", QTable.zeros(reward=hyper.reward), hyper.lesson_epsilon),
         ):
             # Same exploration / simulation seed stream for every learner of a map: a paired comparison.
             rng = lesson_rng(seed, EXPERIMENT_LESSON, 10 + LEVELS.index(level))
             cb = (lambda rec, who=who, lv=level.name: on_episode(lv, who, rec)) if on_episode else None
             res = train_on_maps(table, [m], m.spec, hyper, rule, rng, epsilon=eps, on_episode=cb)
             runs.append(Run(who, eps, res))
+        target = max(r.final for r in runs)
+        for r in runs:
+            r.converged_at = episode_of_convergence(r.scores, target)
         out.append(LevelResult(level, runs))
-    return ExperimentResult(seed, out, expert.provenance)
+    return ExperimentResult(seed, out, expert.provenance, rule.max_episodes)

@@ -41,7 +41,6 @@ import json
 import logging
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -50,6 +49,7 @@ from typing import Protocol, TextIO
 
 import numpy as np
 
+from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.sarsa import Sarsa
@@ -245,30 +245,10 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _current_umask()
-
-
 def write_text_atomic(path: Path, text: str) -> None:
-    """Temp file in the same folder, fsync, rename: readers see the old or the new file, never half of one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the permissions open() would
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    """The project's atomic write (temp file, fsync, rename): readers see the old file or the new one."""
+    atomic_write(path, text)
+    _fsync_dir(Path(path).parent)  # and the rename itself survives a power cut
 
 
 def save_state(path: Path, state: FinetuneState) -> None:

@@ -6,12 +6,12 @@ missing install is one clear error. Every PNG is written atomically (temp file +
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
+from agent.atomic import atomic_path
 
 
 class PlotUnavailable(RuntimeError):
@@ -32,15 +32,10 @@ def _pyplot():
 def save_figure(fig, path: Path) -> Path:
     """Write a matplotlib figure to `path` atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
+        with atomic_path(path, suffix=".png") as tmp:  # matplotlib picks the format from the suffix
+            fig.savefig(tmp, dpi=110, bbox_inches="tight")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         _pyplot().close(fig)
     return path
 

@@ -18,6 +18,10 @@ the next placement …). Conditions grow lesson by lesson:
 5. as 4, with the kernel's extinguish distance (`fire.extinguish.max-distance`, 50 m), so brigades must move;
 6. as 5, with the kernel's tank (`fire.tank.maximum` 15000), so brigades must go and refill.
 
+A lesson may also draw a share (`LessonSpec.paper_share`, 0 in `LESSONS`) of its placements like the
+evaluation's test scenarios (`paper_like_placement`). Measured (γ 0.99, tuning cases 200–229, seeds 0–2):
+shares 0.5 and 1.0 did not beat the default lessons on held-out cities, so the curriculum keeps 0.
+
 Before lesson 5 the extinguish distance is unlimited, and before lesson 6 the tank never runs dry (both as
 `FireConfig` values far beyond any map), the seed's order of difficulty. Fires start in wooden buildings.
 
@@ -38,6 +42,11 @@ makes the table mostly its newest samples). Measured: it did not improve held-ou
 has A = H = 0 and a legacy score of 0 whatever the brigades do, so there the building factor √B (the legacy
 score of a city whose civilians are all well) is used instead; the CSV carries both.
 
+**Reward and step size** (``Hyperparameters.reward``, ``average_early``): the reading of the seed's reward
+(`agent.decision.reward.READINGS`, written into the table) and the optional max(α, 1/n) step
+(`agent.decision.sarsa`); defaults are the paper's reward and constant α. The greedy choice ignores entries
+never updated and uses the table's default action in unvisited states (`agent.decision.qtable`).
+
 **ε schedule**: ε starts at ``epsilon_start`` (1.0) in lesson 1 and is multiplied by 0.9 after every episode
 (seed §5.1). Later lessons start from the previous lesson's table and restart ε at ``lesson_epsilon`` (0.5):
 they must explore the new conditions, but the table already holds what earlier lessons taught, and a fresh
@@ -50,7 +59,6 @@ import csv
 import io
 import logging
 import os
-import tempfile
 import time
 import weakref
 from collections.abc import Callable, Sequence
@@ -60,8 +68,10 @@ from typing import Any
 
 import numpy as np
 
+from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
+from agent.decision.reward import reward_reading
 from agent.decision.sarsa import ALPHA, EPSILON_DECAY, GAMMA, Sarsa
 from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
@@ -90,6 +100,8 @@ class Hyperparameters:
     lesson_epsilon: float = 0.5  # ε restarts here in lessons after the first
     epsilon_floor: float = 0.0
     validate: bool = False  # keep the lesson's table with the best greedy validation score (see docstring)
+    reward: str = "paper"  # reward reading (agent.decision.reward.READINGS), stored in the table
+    average_early: bool = False  # step max(α, 1/n) on the n-th update of an entry (agent.decision.sarsa)
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
@@ -107,8 +119,8 @@ class Convergence:
 
 
 def policy_signature(table: QTable) -> bytes:
-    """The greedy policy: argmax action per state (ties to the lowest index), as bytes."""
-    return np.argmax(table.values, axis=1).astype(np.int8).tobytes()
+    """The greedy policy (`QTable.greedy` of every state), as bytes."""
+    return table.greedy_actions().astype(np.int8).tobytes()
 
 
 class ConvergenceTracker:
@@ -165,8 +177,13 @@ class LessonSpec:
     steps: int  # episode length (the kernel's 300 is used where brigades must move and refill)
     preburn: int = 8  # brigades start no earlier than this step: the first fire has spread a little
     second_fire_near: float = 0.5  # with civilians: chance that a second fire starts next to the first one
-    blocks: tuple[tuple[int, int], ...] = ((2, 2), (3, 2), (2, 3), (3, 3))  # city size of maps 1..4
+    # City size of maps 1..4: small to Sakae-like, so the volume and distance bins of big real maps (one
+    # building is 1/626 of Sakae) are visited in training too, not only those of small cities.
+    blocks: tuple[tuple[int, int], ...] = ((2, 2), (3, 3), (4, 3), (8, 6))
     n_brigades: int = 2
+    # Share of placements drawn like the evaluation's test scenarios (`paper_like_placement`): one civilian
+    # with 2–3 fires among its nearest buildings and one far away, all lit at once, no pre-burn.
+    paper_share: float = 0.0
 
     def fire_config(self) -> FireConfig:
         kernel = FireConfig()
@@ -324,8 +341,37 @@ def lesson_rng(seed: int, lesson: int, purpose: int) -> np.random.Generator:
     return np.random.default_rng([TRAIN_NAMESPACE, int(seed), int(lesson), int(purpose)])
 
 
+PAPER_NEAR_CANDIDATES = 6  # as tools.evaluation: "near" = among the civilian's 6 nearest buildings
+PAPER_FAR_QUANTILE = 0.75  # "far" = farther from the civilian than 75 % of the buildings
+
+
+def paper_like_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Placement:
+    """A civilian in an inner building, 2–3 fires among its nearest buildings and one in the far quarter, all
+    lit at step 0 (the seed's test situation, on a training city); the lesson's further civilians anywhere."""
+    xy = city.building_xy
+    ordinary = np.flatnonzero(city.building_urn == BUILDING)
+    d_centre = np.linalg.norm(xy[ordinary] - xy[ordinary].mean(axis=0), axis=1)
+    civ = int(rng.choice(ordinary[d_centre <= np.quantile(d_centre, 0.6)]))
+    others = ordinary[ordinary != civ]
+    d = np.linalg.norm(xy[others] - xy[civ], axis=1)
+    n_near = int(rng.integers(2, 4))
+    near_fires = rng.choice(others[np.argsort(d, kind="stable")[:PAPER_NEAR_CANDIDATES]], size=n_near,
+                            replace=False)
+    far_fire = rng.choice(others[d >= np.quantile(d, PAPER_FAR_QUANTILE)])
+    fires = [int(b) for b in (*near_fires, far_fire)]
+    n_civ = int(rng.integers(spec.civilians[0], spec.civilians[1] + 1))
+    safe = others[~np.isin(others, fires)]
+    civilians = [civ] + [int(rng.choice(safe)) for _ in range(max(0, n_civ - 1))]
+    starts = rng.choice(len(city.road_ids), size=spec.n_brigades, replace=True)
+    return Placement(ignite_at=((0, tuple(fires)),), civilians=tuple(civilians),
+                     brigade_roads=tuple(int(r) for r in starts), hold_until=0)
+
+
 def draw_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Placement:
-    """The lesson's fires (spread apart, staggered), civilians (some next to a fire) and brigade starts."""
+    """The lesson's fires (spread apart, staggered), civilians (some next to a fire) and brigade starts; a
+    `spec.paper_share` of placements are `paper_like_placement` instead."""
+    if spec.paper_share > 0 and rng.random() < spec.paper_share:
+        return paper_like_placement(spec, city, rng)
     xy = city.building_xy
     ordinary = np.flatnonzero(city.building_urn == BUILDING)
     # Fires start in wooden buildings: steel and concrete ones may go out by themselves (SIMULATION.md §7 G1)
@@ -524,7 +570,8 @@ def train_on_maps(
     on every map once (`validation_score`), and the lesson hands on the table of the best validation, so a
     last unlucky update (α = 0.7 keeps 70 % of the newest sample) cannot throw a good policy away."""
     started = time.perf_counter()
-    learner = Sarsa(table, hyper.alpha, hyper.gamma, epsilon, rng, hyper.epsilon_floor, hyper.epsilon_decay)
+    learner = Sarsa(table, hyper.alpha, hyper.gamma, epsilon, rng, hyper.epsilon_floor, hyper.epsilon_decay,
+                    average_early=hyper.average_early)
     tracker = ConvergenceTracker(rule)
     records: list[EpisodeRecord] = []
     validations: list[tuple[int, float]] = []
@@ -627,6 +674,7 @@ def train_curriculum(
     hyper = hyper or Hyperparameters()
     rule = rule or Convergence()
     table = table if table is not None else QTable.zeros()
+    table.reward = reward_reading(hyper.reward).name  # QPolicy learns with the table's reading
     previous = table.provenance or None
     started = time.perf_counter()
     results: list[LessonResult] = []
@@ -680,17 +728,8 @@ def episodes_csv(records: Sequence[EpisodeRecord]) -> str:
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Text written with the project's `agent.atomic.atomic_write` (temp file + fsync + rename)."""
+    return atomic_write(path, text)
 
 
 __all__ = [

@@ -4,7 +4,8 @@ While learning (a `Sarsa` learner is given) the policy runs SARSA per brigade:
 
 - Each brigade (keyed by its entity id, ``view.brigade_ids[me]``, so per-brigade views work) keeps its last
   (state, action). All brigades share one table, as one team sharing experience.
-- **Reward is per decision**: the reward of a transition is the step reward (`step_reward`) of the view in
+- **Reward is per decision**: the reward of a transition is the step reward (`step_reward`, in the table's
+  reward reading ``qtable.reward``) of the view in
   which the brigade makes its next decision, plus the step rewards of any steps in between that the world
   reported with `observe(view, me)` (e.g. while the tactics refill and do not ask for a target). A world that
   calls `choose` every step gets exactly the per-step reward of seed §4.2.
@@ -16,7 +17,8 @@ While learning (a `Sarsa` learner is given) the policy runs SARSA per brigade:
 - `end_episode(final_view)` closes every pending transition as terminal with the final view's step reward
   (plus observed steps) and decays ε once. Do not also `choose` on the final view.
 
-Without a learner the policy is greedy on the table (ties to the lowest action index) and changes nothing.
+Without a learner the policy is greedy on the table (`QTable.greedy`: best known action, ties to the lowest
+index, the table's default action in never-updated states) and changes nothing.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from agent.decision import rules
 from agent.decision.actions import target_of
 from agent.decision.features import FeatureBins, Features, FireAnalysis, analyse, features_of, state_index
 from agent.decision.qtable import QTable, QTableError
-from agent.decision.reward import step_reward
+from agent.decision.reward import reward_reading, step_reward
 from agent.decision.sarsa import Sarsa
 from agent.fireview import FireConfig, FireView
 
@@ -43,6 +45,7 @@ class QPolicy:
         self.qtable = qtable
         self.bins = qtable.bins
         self.learner = learner
+        self.reading = reward_reading(qtable.reward)  # learning uses the reading the table was trained with
         self.name = "sarsa" if learner is not None else "qtable"
         self.updates = 0
         self._pending: dict[int, tuple[int, int]] = {}  # brigade id -> (state, action) awaiting its update
@@ -133,5 +136,5 @@ class QPolicy:
         # Several brigades decide on the same view in one step: compute its reward once.
         if view is not self._reward_view:
             self._reward_view = view
-            self._reward_total = step_reward(view).total
+            self._reward_total = step_reward(view, self.reading).total
         return self._reward_total

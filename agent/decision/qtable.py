@@ -1,13 +1,23 @@
 """The Q-table: 270 situations × 4 actions of float64, with everything needed to trust it later.
 
-One file, ``.npz``, holding two arrays: ``q`` (float64 [270, 4]) and ``meta`` (a 0-d unicode array with a JSON
-object). The JSON records the format version, the state layout and feature definition, the bin edges, the
+One file, ``.npz``, holding ``q`` (float64 [270, 4]), ``visits`` (int64 [270, 4], how many SARSA updates each
+entry received; optional when loading, files written before it existed read as all-zero counts) and ``meta``
+(a 0-d unicode array with a JSON object). The JSON records the format version, the state layout and feature definition, the bin edges, the
 action names, α, γ, the ε schedule and provenance (lessons, episodes, seed, scores …). Writing goes to a
 temporary file in the same folder, then an atomic rename, so a crash never leaves half a table.
 
 Loading checks everything it can and raises `QTableError` naming the file and the problem: not a zip/npz,
 missing arrays, wrong shape or dtype, non-finite values, unknown format version, a different state layout or
 feature definition, different action names, or bin edges other than the caller expects.
+
+**Greedy choice and unvisited entries** (`QTable.greedy`, the one place of this rule). A zero table's
+entries are 0 while every reward is ≤ 0, so an entry never updated looks better than every learnt one, and an
+all-zero row would go to action 0 (``extinguish_easiest``) by index order — measured: ~10 % of held-out
+decisions hit such rows with the old rule, and in visited states untried actions won by being 0. So an
+entry is *known* when it was updated (``visits > 0``) or holds a value (``!= 0``: set by hand, or loaded from a
+table without counts); the greedy action is the best known one (ties to the lowest index), and a state with
+no known entry takes ``default_action`` (stored in the metadata; default ``extinguish_nearest_to_civilian``,
+the best fixed strategy over our held-out evaluation, seed §5.1's Table 1 analogue in the README).
 """
 
 from __future__ import annotations
@@ -23,8 +33,9 @@ from typing import Any
 import numpy as np
 
 from agent.atomic import atomic_write
-from agent.decision.actions import ACTIONS
+from agent.decision.actions import ACTIONS, NEAREST_TO_CIVILIAN
 from agent.decision.features import FEATURE_DEFINITION, FEATURE_LAYOUT, NUM_ACTIONS, NUM_STATES, FeatureBins
+from agent.decision.reward import reward_reading
 
 FORMAT = "firebrigade-qtable"
 FORMAT_VERSION = 1
@@ -60,6 +71,10 @@ class QTable:
     gamma: float = 0.5
     epsilon: EpsilonSchedule = field(default_factory=EpsilonSchedule)
     provenance: dict[str, Any] = field(default_factory=dict)
+    visits: np.ndarray | None = None  # int64 [NUM_STATES, NUM_ACTIONS]: SARSA updates per entry (None: zeros)
+    default_action: int = NEAREST_TO_CIVILIAN  # greedy action of a state with no known entry (module docstring)
+    reward: str = "paper"  # the `agent.decision.reward` reading the table learns with (READINGS)
+    min_visits: int = 1  # updates before a learnt entry counts as known (module docstring)
 
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=np.float64)
@@ -67,6 +82,17 @@ class QTable:
             raise ValueError(f"Q values must have shape {(NUM_STATES, NUM_ACTIONS)}, got {values.shape}")
         self.values = values
         self.actions = tuple(self.actions)
+        visits = np.zeros(values.shape, dtype=np.int64) if self.visits is None else np.asarray(self.visits)
+        if visits.shape != values.shape:
+            raise ValueError(f"visit counts must have shape {values.shape}, got {visits.shape}")
+        self.visits = visits.astype(np.int64, copy=False)
+        if not 0 <= int(self.default_action) < NUM_ACTIONS:
+            raise ValueError(f"default action {self.default_action} outside 0..{NUM_ACTIONS - 1}")
+        self.default_action = int(self.default_action)
+        reward_reading(self.reward)  # a ValueError naming the known readings if unknown
+        if int(self.min_visits) < 1:
+            raise ValueError(f"min_visits must be ≥ 1, got {self.min_visits}")
+        self.min_visits = int(self.min_visits)
 
     @staticmethod
     def zeros(bins: FeatureBins | None = None, **kwargs: Any) -> QTable:
@@ -82,11 +108,30 @@ class QTable:
             gamma=self.gamma,
             epsilon=EpsilonSchedule(**self.epsilon.to_json()),
             provenance=json.loads(json.dumps(self.provenance)),
+            visits=self.visits.copy(),
+            default_action=self.default_action,
+            reward=self.reward,
+            min_visits=self.min_visits,
         )
 
+    def known(self, state: int) -> np.ndarray:
+        """Which actions of a state carry information: updated `min_visits` times, or (never updated) holding
+        a value set by hand or loaded from a table without counts."""
+        v = self.visits[state]
+        return (v >= self.min_visits) | ((v == 0) & (self.values[state] != 0.0))
+
     def greedy(self, state: int) -> int:
-        """Best action of a state; ties go to the lowest action index."""
-        return int(np.argmax(self.values[state]))
+        """Best known action of a state, ties to the lowest index; no known action → `default_action`."""
+        known = self.known(state)
+        if not known.any():
+            return self.default_action
+        return int(np.argmax(np.where(known, self.values[state], -np.inf)))
+
+    def greedy_actions(self) -> np.ndarray:
+        """`greedy` of every state, as an int array [NUM_STATES]."""
+        known = (self.visits >= self.min_visits) | ((self.visits == 0) & (self.values != 0.0))
+        best = np.argmax(np.where(known, self.values, -np.inf), axis=1)
+        return np.where(known.any(axis=1), best, self.default_action)
 
     def metadata(self) -> dict:
         return {
@@ -100,6 +145,9 @@ class QTable:
             "alpha": self.alpha,
             "gamma": self.gamma,
             "epsilon": self.epsilon.to_json(),
+            "default_action": self.actions[self.default_action],
+            "reward": self.reward,
+            "min_visits": self.min_visits,
             "provenance": self.provenance,
         }
 
@@ -115,7 +163,7 @@ class QTable:
         except (TypeError, ValueError) as exc:
             raise QTableError(f"Q-table {path}: not saved, metadata is not JSON ({exc})") from None
         buf = io.BytesIO()
-        np.savez(buf, q=self.values, meta=np.array(meta))
+        np.savez(buf, q=self.values, visits=self.visits, meta=np.array(meta))
         return atomic_write(path, buf.getvalue())
 
     @staticmethod
@@ -132,6 +180,7 @@ class QTable:
                 if not {"q", "meta"} <= names:
                     raise fail(f"not a firebrigade Q-table (arrays {sorted(names)}, need 'q' and 'meta')")
                 values = data["q"]
+                visits = data["visits"] if "visits" in names else None
                 meta_text = str(data["meta"][()])
         except QTableError:
             raise
@@ -152,6 +201,10 @@ class QTable:
             raise fail(f"Q values are {values.dtype} {values.shape}, expected float64 {(NUM_STATES, NUM_ACTIONS)}")
         if not np.isfinite(values).all():
             raise fail(f"{int((~np.isfinite(values)).sum())} Q values are NaN or infinite")
+        if visits is not None and (visits.dtype.kind not in "iu" or visits.shape != values.shape
+                                   or (visits < 0).any()):
+            raise fail(f"visit counts are {visits.dtype} {visits.shape}, expected non-negative integers "
+                       f"{(NUM_STATES, NUM_ACTIONS)}")
         layout = [list(x) for x in FEATURE_LAYOUT]
         if meta.get("feature_layout") != layout or meta.get("states") != NUM_STATES:
             raise fail(f"state layout {meta.get('feature_layout')!r} differs from this code's {layout!r}")
@@ -165,6 +218,9 @@ class QTable:
             bins = FeatureBins.from_json(meta["bins"])
             epsilon = EpsilonSchedule.from_json(meta["epsilon"])
             alpha, gamma = float(meta["alpha"]), float(meta["gamma"])
+            default_action = list(ACTIONS).index(meta.get("default_action", ACTIONS[NEAREST_TO_CIVILIAN]))
+            reward = reward_reading(str(meta.get("reward", "paper"))).name
+            min_visits = int(meta.get("min_visits", 1))
         except (KeyError, TypeError, ValueError) as exc:
             raise fail(f"bad metadata: {exc}") from None
         if expect_bins is not None and bins != expect_bins:
@@ -173,7 +229,9 @@ class QTable:
         if not isinstance(provenance, dict):
             raise fail("provenance must be a JSON object")
         return QTable(values.copy(), bins=bins, actions=tuple(ACTIONS), alpha=alpha, gamma=gamma,
-                      epsilon=epsilon, provenance=provenance)
+                      epsilon=epsilon, provenance=provenance,
+                      visits=None if visits is None else visits.astype(np.int64), default_action=default_action,
+                      reward=reward, min_visits=min_visits)
 
 
 def _json_default(obj: Any) -> Any:

@@ -15,6 +15,19 @@ units of 1000 RCRS HP (RCRS's healthy HP is 10000): ``(HP − 10000) / 1000`` pe
 lost, between 0 (healthy) and −10 (dead: HP 0 counts as fully damaged). This is SIMULATION.md §8 q2's
 plausible reading; it keeps a dead civilian worth a few burnt-out buildings rather than thousands. Undamaged
 civilians contribute 0 by the same formula. Agents see HP rounded to 1000s, so live rewards are integers.
+
+**Readings** (`RewardReading`, chosen by name, stored in the Q-table's metadata so learning and fine-tuning
+always use the reading a table was trained with; `step_reward(view)` is the paper reading):
+
+- ``paper`` — the reading above.
+- ``paper-hp`` — the seed's "HP − 1000" taken literally with the seed's healthy HP 1000, i.e. RCRS HP / 10:
+  each damaged civilian gives −(HP lost in the seed's units) = ``(HP − 10000) / 10`` per step (dead = −1000).
+  Civilians weigh ×100 more than in ``paper``, matching the legacy score where one civilian is worth the
+  whole city's building factor.
+- ``area`` / ``area-hp`` — a documented deviation: each building's −1/−2/−3 is multiplied by its share of the
+  city's total floor area times the number of buildings (``N · area_i / Σ area``, so an average-sized building
+  still weighs 1 and the scale against civilians is unchanged), as the legacy score's B counts area, not
+  buildings; civilians as in ``paper`` / ``paper-hp``.
 """
 
 from __future__ import annotations
@@ -32,6 +45,33 @@ CIVILIAN_HP_UNIT = 1000.0  # RCRS HP per reward point: the paper's 1000-HP scale
 
 
 @dataclass(frozen=True)
+class RewardReading:
+    """How the seed's reward is read: civilians' HP per reward point, buildings counted or area-weighted."""
+
+    name: str
+    civilian_hp_unit: float = CIVILIAN_HP_UNIT
+    area_weighted: bool = False
+
+
+PAPER_READING = RewardReading("paper")
+READINGS: dict[str, RewardReading] = {
+    r.name: r for r in (
+        PAPER_READING,
+        RewardReading("paper-hp", civilian_hp_unit=HP_MAX / 1000.0),  # seed HP 1000 ↔ RCRS HP 10000
+        RewardReading("area", area_weighted=True),
+        RewardReading("area-hp", civilian_hp_unit=HP_MAX / 1000.0, area_weighted=True),
+    )
+}
+
+
+def reward_reading(name: str) -> RewardReading:
+    try:
+        return READINGS[name]
+    except KeyError:
+        raise ValueError(f"unknown reward reading {name!r}; known: {', '.join(READINGS)}") from None
+
+
+@dataclass(frozen=True)
 class RewardParts:
     water_damage: float
     fiery: float
@@ -44,14 +84,37 @@ class RewardParts:
                 "civilians": self.civilians, "total": self.total}
 
 
-def step_reward(view: FireView) -> RewardParts:
-    """The reward of one step's world state."""
+def step_reward(view: FireView, reading: RewardReading = PAPER_READING) -> RewardParts:
+    """The reward of one step's world state (the paper reading unless another `RewardReading` is given)."""
     fier = np.asarray(view.fieryness)
+    if reading.area_weighted:
+        w = _area_weights(view.static)
+        water, fiery, burnt = (float(w[mask].sum()) for mask in (fier == WATER_DAMAGE, on_fire(fier),
+                                                                  fier == BURNT_OUT))
+    else:
+        water, fiery, burnt = (int(np.count_nonzero(mask)) for mask in (fier == WATER_DAMAGE, on_fire(fier),
+                                                                        fier == BURNT_OUT))
     # "+ 0.0" turns −0.0 (a zero count times a negative weight) into 0.0 for clean logs and JSON.
-    water = WATER_DAMAGE_REWARD * int(np.count_nonzero(fier == WATER_DAMAGE)) + 0.0
-    fiery = FIERY_REWARD * int(np.count_nonzero(on_fire(fier))) + 0.0
-    burnt = BURNT_OUT_REWARD * int(np.count_nonzero(fier == BURNT_OUT)) + 0.0
+    water = WATER_DAMAGE_REWARD * water + 0.0
+    fiery = FIERY_REWARD * fiery + 0.0
+    burnt = BURNT_OUT_REWARD * burnt + 0.0
     hp = np.clip(np.asarray(view.civilian_hp, dtype=np.float64), 0.0, HP_MAX)
-    civilians = float((hp - HP_MAX).sum() / CIVILIAN_HP_UNIT) + 0.0
+    civilians = float((hp - HP_MAX).sum() / reading.civilian_hp_unit) + 0.0
     total = water + fiery + burnt + civilians
     return RewardParts(water, fiery, burnt, civilians, total)
+
+
+_AREA_WEIGHTS: dict[int, tuple[object, np.ndarray]] = {}
+
+
+def _area_weights(static: object) -> np.ndarray:
+    """N · area_i / Σ area of a map (mean 1), computed once per `MapStatic`."""
+    hit = _AREA_WEIGHTS.get(id(static))
+    if hit is not None and hit[0] is static:
+        return hit[1]
+    area = np.asarray(static.total_area, dtype=np.float64)
+    w = area * (area.size / area.sum()) if area.sum() > 0 else np.ones_like(area)
+    if len(_AREA_WEIGHTS) > 64:
+        _AREA_WEIGHTS.clear()
+    _AREA_WEIGHTS[id(static)] = (static, w)
+    return w

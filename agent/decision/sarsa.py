@@ -2,10 +2,19 @@
 
     Q(s, a) ← Q(s, a) + α [r + γ Q(s′, a′) − Q(s, a)]
 
-On a terminal transition there is no next state: the target is r alone. ε-greedy: with probability ε a
-uniformly random action (which may be the greedy one), otherwise the greedy action, ties to the lowest
-action index; so the greedy action is picked with probability 1 − ε + ε/4. ε is multiplied by 0.9 after each
+On a terminal transition there is no next state: the target is r alone. Every update counts one visit of
+(s, a) in ``QTable.visits``. ε-greedy: with probability ε a uniformly random action (which may be the greedy
+one), otherwise the greedy action (`QTable.greedy`: best known action, ties to the lowest index, the table's
+default action in a state never updated); so the greedy action is picked with probability 1 − ε + ε/4.
+ε is multiplied by 0.9 after each
 episode (seed §5.1), never below a configurable floor. Defaults α = 0.7, γ = 0.5 (seed §5.1).
+
+**Step size.** By default α is constant, as in eq. (1). With ``average_early=True`` the step of the n-th
+update of (s, a) is ``max(α, 1/n)`` (n counted in ``QTable.visits``): the first 1/α updates take the running
+mean of their targets, after that eq. (1) with α as given. Why: the table starts at 0 and every reward is
+negative, so with a constant small α an entry updated once is still near 0 and beats the well-sampled
+entries of the same state in the greedy choice (measured: small α then lost to every fixed strategy); the
+first update taking the whole target removes that bias to the initial zero.
 
 The learner writes its hyper-parameters and current ε into the table's metadata, so a saved table says how it
 was trained and `Sarsa.resume` can continue the schedule.
@@ -33,6 +42,7 @@ class Sarsa:
         rng: np.random.Generator | None = None,
         epsilon_floor: float = 0.0,
         epsilon_decay: float = EPSILON_DECAY,
+        average_early: bool = False,
     ) -> None:
         for name, value in (("alpha", alpha), ("gamma", gamma), ("epsilon", epsilon),
                             ("epsilon_floor", epsilon_floor), ("epsilon_decay", epsilon_decay)):
@@ -47,6 +57,7 @@ class Sarsa:
         self.epsilon_floor = float(epsilon_floor)
         self.epsilon_decay = float(epsilon_decay)
         self.rng = rng
+        self.average_early = bool(average_early)
         self.updates = 0
         self.episodes = 0
         qtable.alpha, qtable.gamma = self.alpha, self.gamma
@@ -82,7 +93,9 @@ class Sarsa:
             _check_action(a_next)
             target = float(r) + self.gamma * q[s_next, a_next]
         td = target - q[s, a]
-        q[s, a] += self.alpha * td
+        self.q.visits[s, a] += 1  # makes the entry "known" to QTable.greedy
+        step = max(self.alpha, 1.0 / self.q.visits[s, a]) if self.average_early else self.alpha
+        q[s, a] += step * td
         self.updates += 1
         return float(td)
 

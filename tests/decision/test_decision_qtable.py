@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from agent.decision.actions import ACTIONS
 from agent.decision.features import FeatureBins
 from agent.decision.qtable import QTable, QTableError
 
@@ -166,3 +167,43 @@ def test_save_converts_numpy_provenance_and_refuses_unsaveable_tables(tmp_path):
         nan_meta.save(good)
     assert good.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.npz", "np.npz"]  # no temp files left
+
+
+def test_unvisited_state_takes_the_default_action_and_untried_actions_do_not_win():
+    t = QTable.zeros()
+    assert t.greedy(17) == t.default_action == ACTIONS.index("extinguish_nearest_to_civilian")
+    # Only action 2 was tried in state 5 (a negative value): the untried zeros must not look better.
+    t.values[5, 2] = -4.0
+    t.visits[5, 2] = 3
+    assert t.greedy(5) == 2
+    # A visited entry whose value is exactly 0 is still known.
+    t.visits[6, 3] = 1
+    t.values[6, 0] = -1.0
+    assert t.greedy(6) == 3
+    assert list(t.greedy_actions()[[5, 6, 17]]) == [2, 3, t.default_action]
+
+
+def test_visits_and_default_action_survive_save_load(tmp_path):
+    t = QTable.zeros(default_action=3)
+    t.visits[4, 1] = 7
+    t.values[4, 1] = -2.0
+    back = QTable.load(t.save(tmp_path / "v.npz"))
+    assert back.default_action == 3 and back.visits[4, 1] == 7 and back.visits.sum() == 7
+    assert back.greedy(200) == 3
+
+
+def test_table_without_visit_counts_loads_with_zero_counts(tmp_path):
+    path = _table().save(tmp_path / "old.npz")
+    _rewrite(path, drop="visits")
+    back = QTable.load(path)
+    assert back.visits.shape == (270, 4) and not back.visits.any()
+
+
+def test_negative_visit_counts_are_refused(tmp_path):
+    path = _table().save(tmp_path / "bad.npz")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["visits"] = -np.ones((270, 4), dtype=np.int64)
+    np.savez(path, **arrays)
+    with pytest.raises(QTableError, match="visit counts"):
+        QTable.load(path)

@@ -83,7 +83,8 @@ def test_learning_policy_updates_the_table_by_equation_1():
     static = grid_static(5, 5)
     views = _fire_views(static)
     table = QTable.zeros()
-    learner = Sarsa(table, epsilon=0.0)  # greedy, so the actions are known: all-zero rows -> action 0
+    learner = Sarsa(table, epsilon=0.0)  # greedy: every new state is unvisited -> the table's default action
+    d = table.default_action
     policy = QPolicy(table, learner=learner)
     states = [state_index(compute_features(v, 0, table.bins)) for v in views[:3]]
 
@@ -92,17 +93,17 @@ def test_learning_policy_updates_the_table_by_equation_1():
     policy.choose(views[1], 0)
     r1 = step_reward(views[1]).total
     assert policy.updates == 1
-    assert table.values[states[0], 0] == pytest.approx(0.7 * (r1 + 0.5 * 0.0 - 0.0))
+    assert table.values[states[0], d] == pytest.approx(0.7 * (r1 + 0.5 * 0.0 - 0.0))
     assert len(set(states)) == 3  # the fire grows: volume low -> medium -> high
     policy.choose(views[2], 0)
     r2 = step_reward(views[2]).total
-    assert table.values[states[1], 0] == pytest.approx(0.7 * (r2 + 0.5 * 0.0))
+    assert table.values[states[1], d] == pytest.approx(0.7 * (r2 + 0.5 * 0.0))
     # The fire is out: the pending transition closes as terminal, and nothing is chosen.
-    before = table.values[states[2], 0]
+    before = table.values[states[2], d]
     assert policy.choose(views[3], 0) is None
     r3 = step_reward(views[3]).total
     assert policy.updates == 3
-    assert table.values[states[2], 0] == pytest.approx(before + 0.7 * (r3 - before))
+    assert table.values[states[2], d] == pytest.approx(before + 0.7 * (r3 - before))
     assert policy.last_state(900) is None
     # Nothing left to close at the episode's end, but ε still decays.
     assert policy.end_episode(views[3]) == 0 and learner.episodes == 1
@@ -135,7 +136,7 @@ def test_observed_steps_add_to_the_next_transition_reward():
     policy.observe(views[1], 0)  # e.g. the brigade was refilling
     policy.choose(views[2], 0)
     expected = step_reward(views[1]).total + step_reward(views[2]).total
-    assert table.values[s0, 0] == pytest.approx(0.7 * expected)
+    assert table.values[s0, table.default_action] == pytest.approx(0.7 * expected)
 
 
 def test_policy_rejects_bins_or_learner_of_another_table():
@@ -144,3 +145,34 @@ def test_policy_rejects_bins_or_learner_of_another_table():
         QPolicy(table, bins=FeatureBins(center_edges=(0.2, 0.3)))
     with pytest.raises(ValueError, match="same QTable"):
         QPolicy(table, learner=Sarsa(QTable.zeros(), epsilon=0.0))
+
+
+def test_reward_readings_weigh_civilians_and_building_area():
+    from agent.decision.reward import READINGS, reward_reading
+
+    static = grid_static(2, 2)
+    static.ground_area[:] = [100.0, 100.0, 100.0, 500.0]  # building 3 holds 5/8 of the floor area
+    view = make_view(static, [BURNT_OUT, UNBURNT, UNBURNT, BURNT_OUT], civilians=[(0, 0, 7500)])
+    paper = step_reward(view, READINGS["paper"])
+    assert paper == step_reward(view)  # the default reading is the paper's
+    assert paper.civilians == pytest.approx(-2.5)
+    assert step_reward(view, reward_reading("paper-hp")).civilians == pytest.approx(-250.0)  # seed HP units
+    area = step_reward(view, reward_reading("area"))
+    assert area.burnt_out == pytest.approx(-3.0 * 4 * (100 + 500) / 800)  # N · area share, mean weight 1
+    assert paper.burnt_out == -6.0
+    with pytest.raises(ValueError, match="unknown reward reading"):
+        reward_reading("nope")
+
+
+def test_learning_uses_the_tables_reward_reading():
+    static = grid_static(5, 5)
+    views = _fire_views(static)
+    table = QTable.zeros(reward="paper-hp")
+    from agent.decision.reward import reward_reading
+
+    policy = QPolicy(table, learner=Sarsa(table, epsilon=0.0, gamma=0.0))
+    s0 = state_index(compute_features(views[0], 0, table.bins))
+    policy.choose(views[0], 0)
+    policy.choose(views[1], 0)
+    expected = step_reward(views[1], reward_reading("paper-hp")).total
+    assert table.values[s0, table.default_action] == pytest.approx(0.7 * expected)

@@ -88,7 +88,10 @@ def test_greedy_tie_goes_to_lowest_action_index():
     table.values[5] = [0.0, 2.0, 2.0, 2.0]
     learner = Sarsa(table, epsilon=0.0)
     assert learner.select(5) == 1
-    assert learner.select(6) == 0  # all zero
+    assert learner.select(6) == table.default_action  # never updated: the default action, not index 0
+    table.values[7] = [-1.0, -1.0, 0.0, 0.0]
+    table.visits[7] = [1, 1, 1, 1]  # all known: a tie of known actions still goes to the lowest index
+    assert learner.select(7) == 2
 
 
 def test_epsilon_decays_by_0_9_per_episode_with_floor():
@@ -113,3 +116,15 @@ def test_resume_continues_the_stored_schedule():
     again = Sarsa.resume(table, np.random.default_rng(1))
     assert (again.alpha, again.gamma) == (0.3, 0.8)
     assert again.epsilon == pytest.approx(0.9) and table.epsilon.initial == 1.0
+
+
+def test_updates_count_visits_and_average_early_takes_the_running_mean():
+    table = QTable.zeros()
+    learner = Sarsa(table, alpha=0.1, epsilon=0.0, average_early=True)
+    for r in (-10.0, -20.0, -30.0):
+        learner.update(4, 2, r, None, None, terminal=True)
+    assert table.visits[4, 2] == 3 and table.visits.sum() == 3
+    assert table.values[4, 2] == pytest.approx(-20.0)  # steps 1, 1/2, 1/3: the mean of the targets
+    plain = QTable.zeros()
+    Sarsa(plain, alpha=0.1, epsilon=0.0).update(4, 2, -10.0, None, None, terminal=True)
+    assert plain.values[4, 2] == pytest.approx(-1.0)  # eq. (1) with a constant α

@@ -82,13 +82,16 @@ def test_finetune_cli_bad_input_is_one_line(tmp_path, pretrained, capsys):
 
 
 def test_evaluate_live_cli_writes_markdown_and_json(tmp_path, pretrained, fake_world, capsys):
-    js = tmp_path / "live.json"
-    code = cli.main(["evaluate-live", "--rcrs-home", str(tmp_path), "--qtable", f"pretrained={pretrained}",
-                     "--strategies", "adf", "--seeds", "2", "--json", str(js), "--runs", str(tmp_path / "r.jsonl"),
-                     "--run-dir", str(tmp_path / "k")])
+    js, md = tmp_path / "live.json", tmp_path / "live.md"
+    base = ["evaluate-live", "--rcrs-home", str(tmp_path), "--qtable", f"pretrained={pretrained}",
+            "--strategies", "adf", "--seeds", "2", "--runs", str(tmp_path / "r.jsonl"), "--run-dir", str(tmp_path / "k")]
+    code = cli.main([*base, "--json-file", str(js), "--markdown", str(md)])
     assert code == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[0] == "| scenario | pretrained | adf |"
+    assert out.splitlines()[0] == "| scenario | pretrained | adf |" and md.read_text() == out
+    # --resume with every run done only summarises; --json prints exactly one JSON object.
+    assert cli.main([*base, "--resume", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads(js.read_text())
     data = json.loads(js.read_text())
     assert [(r["scenario"], r["strategy"], r["n"]) for r in data["results"]] == [("test", "pretrained", 2),
                                                                                    ("test", "adf", 2)]

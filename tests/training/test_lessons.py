@@ -116,3 +116,16 @@ def test_parse_lessons(text, expected):
 def test_parse_lessons_rejects(text):
     with pytest.raises(ValueError):
         training.parse_lessons(text)
+
+
+def test_paper_like_placement_puts_fires_near_the_civilian_and_one_far():
+    spec = training.LessonSpec(3, "paper-like", (2, 3), 12, (1, 1), 1, False, False, 150, paper_share=1.0)
+    rng = np.random.default_rng(5)
+    city = training.build_lesson_map(spec, 1, rng)[0].city
+    for _ in range(5):
+        p = training.draw_placement(spec, city, rng)
+        assert p.hold_until == 0 and len(p.ignite_at) == 1 and p.ignite_at[0][0] == 0  # all lit at once
+        xy = city.building_xy
+        d = np.sort(np.linalg.norm(xy[list(p.fires)] - xy[p.civilians[0]], axis=1))
+        assert 3 <= len(p.fires) <= 4 and p.civilians[0] not in p.fires
+        assert d[-1] > 2 * d[-2]  # one fire far away, the others next to the civilian

@@ -23,6 +23,10 @@ def test_pretrained_loads_with_current_features_and_says_how_it_was_made(pretrai
     assert [lesson["lesson"] for lesson in prov["lessons"]] == [1, 2, 3, 4, 5, 6]
     assert prov["hyperparameters"]["alpha"] == pytest.approx(0.7)
     assert "check" in prov, "the shipped table carries its own re-evaluation figures"
+    # Trained with visit counts: unvisited states fall back to the default action, not to action 0.
+    assert pretrained.visits.sum() > 0 and (pretrained.visits > 0).any(axis=1).sum() < 270
+    assert pretrained.reward == "paper" and pretrained.actions[pretrained.default_action] == \
+        "extinguish_nearest_to_civilian"
 
 
 def _check(table: QTable, spec: dict) -> dict:
