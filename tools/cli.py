@@ -38,6 +38,7 @@ class CommandLine:
             description="Learning fire brigade for the RoboCup Rescue Simulation server.",
         )
         self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND"))
+        self._flag_aliases: list[tuple[str, str, str]] = []
 
     def command(self, name: str, *, help: str, add_arguments: AddArguments | None, run: Run) -> None:
         """Register `name` ("train" or "trace check") with its arguments and handler."""
@@ -54,21 +55,37 @@ class CommandLine:
         p.set_defaults(_run=run, _parser=p)
 
 
+    def flag_alias(self, command: str, flag: str, target: str) -> None:
+        """Make `firebrigade COMMAND ... FLAG ...` mean `firebrigade TARGET ...` (e.g. `evaluate --live`)."""
+        self._flag_aliases.append((command, flag, target))
+
+    def rewrite(self, argv: list[str]) -> list[str]:
+        for command, flag, target in self._flag_aliases:
+            if argv[:1] == [command] and flag in argv[1:]:
+                return [target, *(a for a in argv[1:] if a != flag)]
+        return argv
+
+
 def build() -> CommandLine:
     cli = CommandLine()
     for info in sorted(pkgutil.iter_modules(tools.__path__), key=lambda m: m.name):
         if info.name.startswith("cmd_"):
-            importlib.import_module(f"tools.{info.name}").register(cli)
+            try:
+                importlib.import_module(f"tools.{info.name}").register(cli)
+            except Exception as exc:  # one broken command module must not take the others down
+                print(f"firebrigade: warning: commands of tools.{info.name} unavailable: "
+                      f"{type(exc).__name__}: {exc}", file=sys.stderr)
     return cli
 
 
 def main(argv: list[str] | None = None) -> int:
     cli = build()
+    argv = cli.rewrite(list(sys.argv[1:] if argv is None else argv))
     args = cli.parser.parse_args(argv)
     run = getattr(args, "_run", None)
     if run is None:
         # A group name alone ("firebrigade trace"): show what it holds.
-        cli.parser.parse_args([*(argv if argv is not None else sys.argv[1:]), "--help"])
+        cli.parser.parse_args([*argv, "--help"])
         return 2
     try:
         code = run(args)

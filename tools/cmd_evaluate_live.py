@@ -1,4 +1,4 @@
-"""`firebrigade evaluate-live`: Q-tables and fixed strategies on the real kernel (seed Table 2)."""
+"""`firebrigade evaluate --live` (also `evaluate-live`): Q-tables and fixed strategies on the real kernel (seed Table 2)."""
 
 from __future__ import annotations
 
@@ -118,3 +118,4 @@ def run(args: argparse.Namespace) -> int:
 
 def register(cli) -> None:
     cli.command("evaluate-live", help=HELP, add_arguments=add_arguments, run=run)
+    cli.flag_alias("evaluate", "--live", "evaluate-live")

@@ -49,7 +49,7 @@ from typing import Protocol, TextIO
 
 import numpy as np
 
-from agent.atomic import atomic_write
+from agent.atomic import atomic_write, replace_durably
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.sarsa import Sarsa
@@ -232,23 +232,9 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms without directory fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
 def write_text_atomic(path: Path, text: str) -> None:
     """The project's atomic write (temp file, fsync, rename): readers see the old file or the new one."""
     atomic_write(path, text)
-    _fsync_dir(Path(path).parent)  # and the rename itself survives a power cut
 
 
 def save_state(path: Path, state: FinetuneState) -> None:
@@ -424,8 +410,7 @@ def _open_run(req: FinetuneRequest) -> tuple[FinetuneState, QTable]:
     else:
         if pending.exists() and sha256_of(pending) == state.table_sha256:
             log.info("finishing an interrupted commit: %s -> %s", pending.name, out.name)
-            os.replace(pending, out)
-            _fsync_dir(out.parent)
+            replace_durably(pending, out)
         else:
             pending.unlink(missing_ok=True)
         if not out.exists():
@@ -463,8 +448,7 @@ def _commit(out: Path, state: FinetuneState, table: QTable, row: EpisodeRow, rng
         failures=state.failures,
     )
     save_state(state_path_for(out), new)  # the commit point
-    os.replace(pending, out)
-    _fsync_dir(out.parent)
+    replace_durably(pending, out)
     append_csv_row(Path(state.csv_path), row)
     return new
 
@@ -585,7 +569,7 @@ def compare_tables(before: QTable, after: QTable) -> dict:
     known_before = np.abs(before.values).sum(axis=1) > 0
     delta = after.values - before.values
     updated = (delta != 0).any(axis=1)
-    flipped = updated & known_before & (before.values.argmax(axis=1) != after.values.argmax(axis=1))
+    flipped = updated & known_before & (before.greedy_actions() != after.greedy_actions())
     return {
         "states_known_before": int(known_before.sum()),
         "states_updated_live": int(updated.sum()),

@@ -184,6 +184,13 @@ class LessonSpec:
     # Share of placements drawn like the evaluation's test scenarios (`paper_like_placement`): one civilian
     # with 2–3 fires among its nearest buildings and one far away, all lit at once, no pre-burn.
     paper_share: float = 0.0
+    # Share of placements with a long pre-burn (`big_preburn` steps, uniform): the brigades start when the fires
+    # are already large (volume levels 2–5, several free edges), the states evaluation meets once a fire got
+    # away; in half of them no civilian is placed next to a fire (fires far from every civilian).
+    big_fire_share: float = 0.0
+    big_preburn: tuple[int, int] = (20, 70)
+    # (min, max) episodes of this lesson; None: (0, the convergence rule's max_episodes).
+    episodes: tuple[int, int] | None = None
 
     def fire_config(self) -> FireConfig:
         kernel = FireConfig()
@@ -383,15 +390,18 @@ def draw_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Pl
         delays = [0] + sorted(int(rng.integers(1, spec.max_ignition_delay + 1)) for _ in fires[1:])
     else:
         delays = [0] * len(fires)
+    big = spec.big_fire_share > 0 and rng.random() < spec.big_fire_share
+    preburn = int(rng.integers(spec.big_preburn[0], spec.big_preburn[1] + 1)) if big else spec.preburn
+    near_count = 0 if big and rng.random() < 0.5 else spec.civilians_near_fire
     n_civ = int(rng.integers(spec.civilians[0], spec.civilians[1] + 1))
     safe = ordinary[~np.isin(ordinary, fires)]
     civilians: list[int] = []
     for c in range(n_civ):
-        if c < spec.civilians_near_fire:
+        if c < near_count:
             civilians.append(near(xy, fires[c % len(fires)], safe, rng))
         else:
             civilians.append(int(rng.choice(safe)))
-    if civilians and len(fires) >= 2 and spec.civilians_near_fire and rng.random() < spec.second_fire_near:
+    if civilians and len(fires) >= 2 and near_count and rng.random() < spec.second_fire_near:
         # A second fire next to the first civilian: a civilian caught between fires, as in the seed's tests.
         free = wooden[~np.isin(wooden, fires) & ~np.isin(wooden, civilians)]
         if free.size:
@@ -404,7 +414,7 @@ def draw_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Pl
         ignite_at=tuple((d, tuple(v)) for d, v in sorted(ignite_at.items())),
         civilians=tuple(civilians),
         brigade_roads=tuple(int(r) for r in starts),
-        hold_until=max(spec.preburn, max(delays) + 1),
+        hold_until=max(preburn, max(delays) + 1),
     )
 
 
@@ -587,7 +597,8 @@ def train_on_maps(
 
     if hyper.validate:
         validate(0)
-    for episode in range(1, rule.max_episodes + 1):
+    min_episodes, max_episodes = spec.episodes if spec.episodes is not None else (0, rule.max_episodes)
+    for episode in range(1, max_episodes + 1):
         m = maps[(episode - 1) % len(maps)]
         eps = learner.epsilon
         policy = QPolicy(table, learner=learner)
@@ -595,7 +606,7 @@ def train_on_maps(
         result = play_episode(m, policy, seed)  # ends with policy.end_episode: terminal updates, ε decay
         after = policy_signature(table)
         score = episode_score(result)
-        done = tracker.add(score)
+        done = tracker.add(score) and episode >= min_episodes  # converged, and the lesson's minimum played
         p = result.reward_parts
         rec = EpisodeRecord(
             lesson=spec.number, lesson_name=spec.name, map=m.index + 1, variant=m.variant + 1, episode=episode,
@@ -612,7 +623,7 @@ def train_on_maps(
         records.append(rec)
         if on_episode is not None:
             on_episode(rec)
-        if hyper.validate and (done or episode % len(maps) == 0 or episode == rule.max_episodes):
+        if hyper.validate and (done or episode % len(maps) == 0 or episode == max_episodes):
             validate(episode)
         if done:
             break

@@ -1,0 +1,46 @@
+"""The `firebrigade` dispatcher: command discovery, groups, the `evaluate --live` alias, usage errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from tools import cli
+
+
+def test_every_documented_command_is_registered():
+    parser = cli.build().parser
+    for argv in (["trace", "check", "--help"], ["trace", "replay", "--help"], ["sim", "freeburn", "--help"],
+                 ["sim", "run", "--help"], ["train", "--help"], ["evaluate", "--help"], ["connect", "--help"],
+                 ["kernel", "--help"], ["finetune", "--help"], ["experiment", "expert-vs-newbie", "--help"],
+                 ["bench", "protocol", "--help"], ["bench", "sim", "--help"], ["bench", "agent", "--help"],
+                 ["bench", "decision", "--help"], ["bench", "train", "--help"]):
+        with pytest.raises(SystemExit) as exc:
+            parser.parse_args(argv)
+        assert exc.value.code == 0, argv
+
+
+def test_evaluate_live_flag_reaches_the_live_evaluation(tmp_path, capsys):
+    missing = tmp_path / "no-checkout"
+    code = cli.main(["evaluate", "--live", "--rcrs-home", str(missing), "--seeds", "1"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "no such directory" in err and str(missing) in err
+
+
+def test_rewrite_leaves_other_commands_alone():
+    c = cli.build()
+    assert c.rewrite(["evaluate", "--seeds", "3"]) == ["evaluate", "--seeds", "3"]
+    assert c.rewrite(["train", "--live"]) == ["train", "--live"]
+    assert c.rewrite(["evaluate", "--json", "--live"]) == ["evaluate-live", "--json"]
+
+
+def test_usage_error_is_one_line_under_python_dash_m(tmp_path):
+    # Run as `python -m tools.cli`, the module is __main__; a UsageError must still be caught.
+    proc = subprocess.run([sys.executable, "-m", "tools.cli", "sim", "freeburn", "--map", str(tmp_path / "none"),
+                           "--ignite", "1", "--steps", "1", "--seeds", "1"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "firebrigade: error:" in proc.stderr
+    assert "Traceback" not in proc.stderr
