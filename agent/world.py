@@ -51,6 +51,8 @@ _ALLOWED: dict[int, frozenset[int]] = {
 _FIERYNESS, _TEMPERATURE = int(P.FIERYNESS), int(P.TEMPERATURE)
 _EDGES, _X, _Y = int(P.EDGES), int(P.X), int(P.Y)
 _CIVILIAN = int(EntityURN.CIVILIAN)
+#: `WorldModel.last_seen` of a building no KASense has reported yet.
+NEVER_SEEN = -1
 
 
 # --------------------------------------------------------------------------------------------- config
@@ -393,6 +395,11 @@ class WorldModel:
         n = len(b_ids)
         self.fieryness = np.full(n, UNBURNT, dtype=np.int64)
         self.temperature = np.zeros(n, dtype=np.float64)
+        # Step at which each building was last perceived (NEVER_SEEN: not since connect). The connect-time
+        # world lists every building, so only a KASense counts: the search behaviour heads for stale ones.
+        self.last_seen = np.full(n, NEVER_SEEN, dtype=np.int64)
+        # brigade id -> building it is searching toward (shared by the team so mates spread apart).
+        self.search_claims: dict[int, int] = {}
         for i, b in enumerate(b_ids):
             self._sync_building(i, ents[b])
 
@@ -415,9 +422,12 @@ class WorldModel:
         allowed = _ALLOWED[e.urn]
         store = e.props
         edges_changed = False
+        seen = False
         for purn, defined, value in props:
             if purn not in allowed:
                 continue
+            if purn == _FIERYNESS or purn == _TEMPERATURE:
+                seen = True
             if defined:
                 store[purn] = value
             else:
@@ -428,6 +438,8 @@ class WorldModel:
             i = self._bindex.get(eid)
             if i is not None:
                 self._sync_building(i, e)
+                if seen:
+                    self.last_seen[i] = self.time
         elif e.urn == _CIVILIAN:
             self._civ_dirty = True
         if edges_changed:
@@ -470,6 +482,12 @@ class WorldModel:
         if sense.time > self.time:
             self.time = int(sense.time)
         self.merge(sense.updates)
+
+    def mark_seen(self, building_id: int, time: int) -> None:
+        """Count a building as perceived at `time` (a brigade standing inside it knows its state)."""
+        i = self._bindex.get(int(building_id))
+        if i is not None and time > self.last_seen[i]:
+            self.last_seen[i] = int(time)
 
     # ----- typed access
 

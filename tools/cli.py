@@ -24,6 +24,19 @@ class UsageError(Exception):
     """Raised by a command for bad user input; printed as one line, exit code 2."""
 
 
+def brigade_count(text: str) -> int | str:
+    """argparse type of every `--brigades` option: a positive count, or 'all' (every free slot)."""
+    if text == "all":
+        return "all"
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive count or 'all', got {text!r}")
+    return n
+
+
 @dataclass
 class _Group:
     parser: argparse.ArgumentParser
@@ -81,7 +94,10 @@ def build() -> CommandLine:
 def main(argv: list[str] | None = None) -> int:
     cli = build()
     argv = cli.rewrite(list(sys.argv[1:] if argv is None else argv))
-    args = cli.parser.parse_args(argv)
+    try:
+        args = cli.parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a bad option (2, already printed): a code, not an exit
+        return int(exc.code or 0)
     run = getattr(args, "_run", None)
     if run is None:
         # A group name alone ("firebrigade trace"): show what it holds.

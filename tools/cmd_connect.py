@@ -10,25 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError
-
-
-def _brigades(text: str) -> int | str:
-    if text == "all":
-        return "all"
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive count or 'all', got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive count or 'all', got {n}")
-    return n
+from tools.cli import UsageError, brigade_count
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="kernel host (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=27931, help="kernel agent port (default 27931)")
-    p.add_argument("--brigades", type=_brigades, default="all",
+    p.add_argument("--brigades", type=brigade_count, default="all",
                    help="how many fire brigades to connect, or 'all' for every free slot (default all)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me",
                    help="fixed target strategy when no --qtable is given (default extinguish_nearest_to_me)")

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 
 from tools import live_eval as le
-from tools.cli import UsageError
+from tools.cli import UsageError, brigade_count
 from tools.finetune import Progress, write_text_atomic
 
 HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fixed strategies: 'all' (default), 'none', or a comma list of "
                         + ", ".join(le.STRATEGY_NAMES))
     p.add_argument("--seeds", type=int, default=3, help="runs per (map, contender): seeds 1..N (default 3)")
-    p.add_argument("--brigades", default="all", help="fire brigades to connect, or 'all' (default)")
+    p.add_argument("--brigades", type=brigade_count, default="all", help="fire brigades to connect, or 'all' (default)")
     p.add_argument("--think-time", type=int, dest="think_time_ms", metavar="MS",
                    help="kernel think time per step in ms (default: the profile's)")
     p.add_argument("--timesteps", type=int, help="steps per run (default: the profile's)")
@@ -71,11 +71,6 @@ def run(args: argparse.Namespace) -> int:
     if len({c.name for c in cases}) != len(cases):
         raise UsageError("the same map/scenario is given twice")
     brigades: int | str = args.brigades
-    if brigades != "all":
-        try:
-            brigades = int(brigades)
-        except ValueError:
-            raise UsageError(f"--brigades must be a number or 'all', got {args.brigades!r}") from None
     try:
         contenders = le.parse_contenders(args.qtable, "" if args.strategies == "none" else args.strategies)
     except le.LiveEvalError as exc:

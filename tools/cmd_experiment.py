@@ -62,16 +62,18 @@ def run(args: argparse.Namespace) -> int:
         for lv in result.levels:
             series = {r.learner: [e.score for e in r.result.episodes] for r in lv.runs}
             conv = {r.learner: r.converged_at for r in lv.runs}
+            greedy = {r.learner: r.checkpoints for r in lv.runs}
             pngs.append(plots.learning_curve(args.plot / f"expert-vs-newbie-{lv.level.name}.png", series,
                                              title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions)",
-                                             converged=conv))
+                                             converged=conv, checkpoints=greedy))
     if args.json:
         print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
         return 0
     print(f"expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions, {result.budget} episodes "
-          f"each; score = mean legacy score of the last {experiments.FINAL_WINDOW} episodes; convergence = first "
-          f"episode from which the {experiments.WINDOW}-episode average stays within {experiments.TOLERANCE:.0%} "
-          "of the best final score on that map")
+          f"each; every {experiments.CHECK_EVERY} episodes the greedy table plays {experiments.CHECK_EPISODES} fixed "
+          f"validation episodes; score = mean greedy score of the last {experiments.FINAL_CHECKPOINTS} checkpoints; "
+          f"convergence = first checkpoint from which the greedy score stays within {experiments.BAND:.0%} of the "
+          "best final score on that map")
     print()
     print(result.markdown())
     for p in pngs:

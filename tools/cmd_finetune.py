@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from tools import finetune as ft
-from tools.cli import UsageError
+from tools.cli import UsageError, brigade_count
 from tools.plots import PlotUnavailable
 from tools.training import Hyperparameters
 
@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=50, help="episodes to reach in total (default 50, seed §5.2)")
     p.add_argument("--qtable", type=Path, help="the starting (pretrained) table")
     p.add_argument("--out", type=Path, required=True, help="the fine-tuned table (state and CSV go beside it)")
-    p.add_argument("--brigades", default="all", help="number of fire brigades to connect, or 'all' (default)")
+    p.add_argument("--brigades", type=brigade_count, default="all",
+                   help="number of fire brigades to connect, or 'all' (default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the exploration RNG (default 0)")
     p.add_argument("--resume", action="store_true",
                    help="continue the interrupted run recorded beside --out (other options may be omitted)")
@@ -49,18 +50,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run kernel and brigades in a loopback-only network namespace (Linux; the kernel "
                         "otherwise listens on every interface)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
-
-
-def _brigades(text: str) -> int | str:
-    if text == "all":
-        return "all"
-    try:
-        n = int(text)
-    except ValueError:
-        raise UsageError(f"--brigades must be a positive number or 'all', got {text!r}") from None
-    if n <= 0:
-        raise UsageError(f"--brigades must be a positive number or 'all', got {text!r}")
-    return n
 
 
 def _epsilon(text: str) -> float | None:
@@ -84,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.episodes <= 0:
         raise UsageError(f"--episodes must be positive, got {args.episodes}")
     epsilon = _epsilon(args.epsilon)
-    brigades = _brigades(args.brigades)
+    brigades = args.brigades
 
     settings = None
     try:

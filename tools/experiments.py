@@ -3,13 +3,22 @@
 Three fixed scenarios under lesson-6 conditions (kernel extinguish distance and tank), easy / medium / hard:
 more fires, more civilians and a bigger city as the level rises. On each, the expert — the table trained by
 lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are trained with SARSA for
-the same budget of episodes. Final score = mean of a learner's last `FINAL_WINDOW` episodes.
+the same budget of episodes. Final score = mean greedy score of a learner's last checkpoints (below).
 
-**Episode of convergence** (as read off the seed's Figs 9–10, where both learners end on one plateau): the
-target is the best final score of the learners of that map; a learner has converged at the first episode
-from which its `WINDOW`-episode moving average never again falls below the target by more than
-``TOLERANCE · max(1, target)``. A learner whose curve does not stay at the target has not converged
-("> budget"). A plateau criterion alone would call a learner that fails every episode "converged".
+**Episode of convergence** is read off greedy-policy checkpoints, not off the training scores: a training
+episode is all-or-nothing (≈ 2.0 when the fire is held, ≈ 0 when it is lost) and ε-exploration makes single
+episodes fail at random, so a moving average of training scores crosses any band by chance. Instead, before
+training and after every `CHECK_EVERY` episodes, the learner's current greedy table (no exploration, no
+learning) plays the map on a fixed validation set of `CHECK_EPISODES` episode seeds — the same seeds for every
+learner and checkpoint — and its mean score is the checkpoint's greedy score. A learner's final score is the
+mean greedy score of its last `FINAL_CHECKPOINTS` checkpoints; the map's target is the best final score of its
+learners; a learner has converged at the first checkpoint from which every later greedy score is at least
+``target − BAND · max(1, target)`` (BAND 0.15: at a target of ≈ 2, one validation episode of eight may be lost).
+Checkpoint 0 is the untrained table, so an expert that already plays the map well converges at episode 0. A
+learner whose greedy score does not stay at the target has not converged ("> budget"). The same rule holds
+for expert and newbie. Note that a zero table is not a random player: its greedy choice in a state without
+known entries is the table's default action (`agent.decision.qtable`, nearest to civilian), so the newbie's
+checkpoint 0 is the best fixed strategy of our evaluation. The mean score of the last `FINAL_WINDOW` training episodes is reported beside it.
 
 ε: each learner starts as the curriculum would start it — the newbie at ``epsilon_start`` (1.0, a zero
 table knows nothing), the expert at ``lesson_epsilon`` (a later lesson). As a control, the newbie is also
@@ -19,11 +28,12 @@ of a map use the same exploration and simulation seeds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from agent.decision.actions import ACTIONS
+from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
 from agent.decision.strategies import make_strategy
 from tools.training import (
@@ -58,9 +68,13 @@ LEVELS = (
 )
 
 BUDGET = 150  # episodes per learner and map
-WINDOW = 8
+WINDOW = 8  # training-score moving average (the experiment's learning curves; its rule never stops early)
 FINAL_WINDOW = 16
-TOLERANCE = 0.05
+CHECK_EVERY = 10  # episodes between greedy checkpoints
+CHECK_EPISODES = 8  # validation episodes (fixed seeds) per checkpoint
+CHECK_SEED = 424242  # first validation episode seed
+FINAL_CHECKPOINTS = 3  # checkpoints averaged into a learner's final greedy score
+BAND = 0.15  # relative: converged once greedy scores stay ≥ target − BAND · max(1, target)
 EXPERIMENT_RULE = Convergence(window=WINDOW, patience=10**9, band=0.0, max_episodes=BUDGET)  # never stops early
 CHOICE_SPREAD = 0.5  # a map qualifies when the four paper actions' scores differ by at least this much
 CANDIDATES = 40
@@ -94,15 +108,24 @@ def final_score(scores: list[float]) -> float:
     return float(np.mean(scores[-FINAL_WINDOW:])) if scores else 0.0
 
 
-def episode_of_convergence(scores: list[float], target: float) -> int | None:
-    """First episode from which the moving average stays within tolerance of `target` (1-based)."""
-    floor = target - TOLERANCE * max(1.0, abs(target))
-    avg = [float(np.mean(scores[max(0, i + 1 - WINDOW): i + 1])) for i in range(len(scores))]
+def greedy_score(table: QTable, m: LessonMap) -> float:
+    """Mean score of the greedy table (no exploration, no learning) on the map's validation seeds."""
+    policy = QPolicy(table)
+    return float(np.mean([episode_score(play_episode(m, policy, CHECK_SEED + k)) for k in range(CHECK_EPISODES)]))
+
+
+def final_greedy(checkpoints: list[tuple[int, float]]) -> float:
+    return float(np.mean([g for _, g in checkpoints[-FINAL_CHECKPOINTS:]])) if checkpoints else 0.0
+
+
+def checkpoint_of_convergence(checkpoints: list[tuple[int, float]], target: float) -> int | None:
+    """Episode of the first checkpoint from which every greedy score stays ≥ target − BAND·max(1, target)."""
+    floor = target - BAND * max(1.0, abs(target))
     at = None
-    for i in range(len(avg) - 1, WINDOW - 2, -1):
-        if avg[i] < floor:
+    for episode, g in reversed(checkpoints):
+        if g < floor:
             break
-        at = i + 1
+        at = episode
     return at
 
 
@@ -111,6 +134,7 @@ class Run:
     learner: str  # "expert", "newbie", "newbie-same-epsilon"
     epsilon: float
     result: LessonResult
+    checkpoints: list[tuple[int, float]] = field(default_factory=list)  # (episode, greedy score)
     converged_at: int | None = None
 
     @property
@@ -119,11 +143,18 @@ class Run:
 
     @property
     def final(self) -> float:
+        """Final greedy score (mean of the last checkpoints): what the learner has learnt."""
+        return final_greedy(self.checkpoints)
+
+    @property
+    def final_training(self) -> float:
         return final_score(self.scores)
 
     def to_json(self) -> dict:
         return {"learner": self.learner, "epsilon_start": self.epsilon, "converged_at": self.converged_at,
-                "episodes": len(self.result.episodes), "final_score": round(self.final, 6)}
+                "episodes": len(self.result.episodes), "final_score": round(self.final, 6),
+                "final_training_score": round(self.final_training, 6),
+                "checkpoints": [[e, round(g, 6)] for e, g in self.checkpoints]}
 
 
 @dataclass
@@ -147,12 +178,13 @@ class ExperimentResult:
     budget: int = BUDGET
 
     def to_json(self) -> dict:
-        return {"seed": self.seed, "budget": self.budget, "window": WINDOW, "tolerance": TOLERANCE,
+        return {"seed": self.seed, "budget": self.budget, "window": WINDOW, "check_every": CHECK_EVERY,
+                "check_episodes": CHECK_EPISODES, "final_checkpoints": FINAL_CHECKPOINTS, "band": BAND,
                 "maps": [lv.to_json() for lv in self.levels]}
 
     def markdown(self) -> str:
-        lines = ["| map | expert score | expert episode of convergence | newbie score | newbie episode of convergence "
-                 "| newbie (expert's ε) score | newbie (expert's ε) episode |",
+        lines = ["| map | expert greedy score | expert episode of convergence | newbie greedy score "
+                 "| newbie episode of convergence | newbie (expert's ε) greedy score | newbie (expert's ε) episode |",
                  "|---|---|---|---|---|---|---|"]
         for lv in self.levels:
             cells = []
@@ -187,11 +219,20 @@ def expert_vs_newbie(
         ):
             # Same exploration / simulation seed stream for every learner of a map: a paired comparison.
             rng = lesson_rng(seed, EXPERIMENT_LESSON, 10 + LEVELS.index(level))
-            cb = (lambda rec, who=who, lv=level.name: on_episode(lv, who, rec)) if on_episode else None
+            checkpoints = [(0, greedy_score(table, m))]
+
+            def cb(rec, who=who, lv=level.name, table=table, checkpoints=checkpoints, m=m) -> None:
+                if rec.episode % CHECK_EVERY == 0:  # validation episodes use their own seeds: training unchanged
+                    checkpoints.append((rec.episode, greedy_score(table, m)))
+                if on_episode is not None:
+                    on_episode(lv, who, rec)
+
             res = train_on_maps(table, [m], m.spec, hyper, rule, rng, epsilon=eps, on_episode=cb)
-            runs.append(Run(who, eps, res))
+            if checkpoints[-1][0] != len(res.episodes):
+                checkpoints.append((len(res.episodes), greedy_score(table, m)))
+            runs.append(Run(who, eps, res, checkpoints))
         target = max(r.final for r in runs)
         for r in runs:
-            r.converged_at = episode_of_convergence(r.scores, target)
+            r.converged_at = checkpoint_of_convergence(r.checkpoints, target)
         out.append(LevelResult(level, runs))
     return ExperimentResult(seed, out, expert.provenance, rule.max_episodes)

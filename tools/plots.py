@@ -59,15 +59,24 @@ def learning_curve(
     ylabel: str = "score",
     converged: dict[str, int | None] | None = None,
     smooth: int = 5,
+    checkpoints: dict[str, Sequence[tuple[int, float]]] | None = None,
 ) -> Path:
-    """One line per named series (score per episode), its moving average, and a marker at convergence."""
+    """One line per named series (score per episode), its moving average, and a marker at convergence.
+    With `checkpoints` (episode, greedy score) per series, those are drawn as the solid line with markers and
+    the training scores only as their faint moving average."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for k, (name, values) in enumerate(series.items()):
         colour = f"C{k}"
         x = np.arange(1, len(values) + 1)
-        ax.plot(x, values, color=colour, alpha=0.3, linewidth=0.8)
-        ax.plot(x, moving_average(values, smooth), color=colour, linewidth=1.6, label=name)
+        greedy = (checkpoints or {}).get(name)
+        if greedy:
+            ax.plot(x, moving_average(values, smooth), color=colour, alpha=0.35, linewidth=0.9)
+            ax.plot([e for e, _ in greedy], [g for _, g in greedy], color=colour, linewidth=1.6, marker="o",
+                    markersize=3, label=f"{name} (greedy)")
+        else:
+            ax.plot(x, values, color=colour, alpha=0.3, linewidth=0.8)
+            ax.plot(x, moving_average(values, smooth), color=colour, linewidth=1.6, label=name)
         at = (converged or {}).get(name)
         if at is not None:
             ax.axvline(at, color=colour, linestyle="--", linewidth=1.0)

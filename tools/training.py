@@ -22,6 +22,15 @@ A lesson may also draw a share (`LessonSpec.paper_share`, 0 in `LESSONS`) of its
 evaluation's test scenarios (`paper_like_placement`). Measured (γ 0.99, tuning cases 200–229, seeds 0–2):
 shares 0.5 and 1.0 did not beat the default lessons on held-out cities, so the curriculum keeps 0.
 
+Lessons may also start a share of placements from large fires (`LessonSpec.big_fire_share`, 0 in `LESSONS`):
+a pre-burn of `big_preburn` (20–70) steps, and in half of them no civilian next to a fire; `LessonSpec.episodes`
+bounds a lesson's episodes (min, max). Measured (γ 0.99, tuning cases 200–229, training seeds 0–2), share 0.5 in
+lessons 4–6 with 300-step episodes and 96–200 episodes in lessons 5–6: states updated 56/96/93 → 97/105/120,
+held-out decisions in never-updated states 17 % → 1–2 %, but held-out scores did not rise (heldout-3fires mean
+over seeds 1.257 → 1.257, heldout-4fires 1.039 → 1.023; seed 0 lost paper-4fires); shares 0.3 and longer
+lessons did no better. The spread between training seeds (±0.1) is larger than any of these changes: the
+values of the often-visited early states, not coverage, limit the learnt policy. So the curriculum keeps 0.
+
 Before lesson 5 the extinguish distance is unlimited, and before lesson 6 the tank never runs dry (both as
 `FireConfig` values far beyond any map), the seed's order of difficulty. Fires start in wooden buildings.
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from agent.decision.qtable import QTable
 from agent.fireview import FireConfig
 from sim_lite.city import BUILDING
 from tools import training
@@ -129,3 +132,31 @@ def test_paper_like_placement_puts_fires_near_the_civilian_and_one_far():
         d = np.sort(np.linalg.norm(xy[list(p.fires)] - xy[p.civilians[0]], axis=1))
         assert 3 <= len(p.fires) <= 4 and p.civilians[0] not in p.fires
         assert d[-1] > 2 * d[-2]  # one fire far away, the others next to the civilian
+
+
+def test_big_fire_placements_start_late_and_some_have_no_civilian_near_a_fire():
+    base = training.lesson_spec(5)
+    spec = replace(base, big_fire_share=1.0, big_preburn=(30, 40))
+    rng = np.random.default_rng(11)
+    city = training.build_lesson_map(base, 2, rng)[0].city
+    placements = [training.draw_placement(spec, city, rng) for _ in range(12)]
+    assert all(30 <= p.hold_until <= 40 for p in placements)
+    xy = city.building_xy
+
+    def civilian_next_to_a_fire(p) -> bool:  # in one of the 4 buildings nearest a fire (as `training.near`)
+        closest = {int(b) for f in p.fires for b in np.argsort(np.linalg.norm(xy - xy[f], axis=1))[1:5]}
+        return bool(closest & set(p.civilians))
+
+    near = [civilian_next_to_a_fire(p) for p in placements]
+    assert any(near) and not all(near)
+    plain = training.draw_placement(base, city, np.random.default_rng(11))
+    assert plain.hold_until < 30  # share 0 (the shipped lessons): the usual short pre-burn
+
+
+def test_lesson_episodes_bound_the_lesson_whatever_the_convergence_rule():
+    spec = replace(training.lesson_spec(3), episodes=(5, 5))
+    maps = training.build_lesson(spec, 0)[:2]
+    converges_at_once = training.Convergence(window=1, patience=1, band=10.0, max_episodes=100)
+    res = training.train_on_maps(QTable.zeros(), maps, spec, training.Hyperparameters(), converges_at_once,
+                                 np.random.default_rng(0), epsilon=1.0)
+    assert len(res.episodes) == 5 and res.converged_at == 2
