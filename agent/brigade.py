@@ -9,7 +9,10 @@ the kernel's rules (PROTOCOL.md §5, SIMULATION.md §2) through `agent.decision.
    (path length plus filling time) and stay there until the tank is full;
 4. otherwise ask the strategy for a target; extinguish with ``min(water, max-sum)`` when the target centre is
    within ``max-distance`` of us, else move along the shortest path to the nearest area within range;
-5. rest when there is nothing to do.
+5. with no target (no fire known) search: walk toward the nearest reachable building nobody of the team has
+   seen for `SEARCH_REVISIT_AFTER` steps (or ever), skipping buildings near a mate's search target so the
+   team spreads out (see `Brigade._search`);
+6. rest when there is nothing to do (every reachable building seen recently, and no fire known).
 
 A brigade whose moves have not changed its position for `STUCK_AFTER` steps (blockades: without police a
 brigade that starts inside one never moves) fights the nearest burning building within reach instead of an
@@ -31,7 +34,7 @@ import numpy as np
 
 from agent.decision import rules
 from agent.fireview import FireConfig, FireView, on_fire
-from agent.world import WorldModel
+from agent.world import NEVER_SEEN, WorldModel
 from protocol.urn import EntityURN, PropertyURN
 
 log = logging.getLogger(__name__)
@@ -43,6 +46,12 @@ TRAVEL_MM_PER_STEP = 40000.0
 REFUGE_NO_REFILL_FIERYNESS = frozenset((3, 6, 7))
 #: Consecutive moves without any change of position after which a brigade counts as stuck.
 STUCK_AFTER = 3
+#: Steps after which a seen building is worth another look: perception is line of sight only, and a fire
+#: ignites and grows unseen (a building goes from unburnt to burning within a few dozen steps).
+SEARCH_REVISIT_AFTER = 30
+#: Search targets closer than this to a team mate's are skipped (while others remain), so mates do not sweep
+#: the same street; about the kernel's line-of-sight range on the test map.
+SEARCH_SPREAD_MM = 30000.0
 
 
 # ------------------------------------------------------------------------------------------- actions
@@ -112,6 +121,7 @@ class Brigade:
         self.refilling = False
         self.refill_place: int | None = None
         self.target: int | None = None
+        self.search_target: int | None = None  # building we walk toward while no fire is known
         self.stats = BrigadeStats()
         self.last_view: FireView | None = None
         self.stuck_moves = 0  # consecutive Move commands after which our position did not change
@@ -186,6 +196,7 @@ class Brigade:
         if not self.refilling and rules.needs_refill(water, cfg, _refill_threshold(self.strategy, cfg)):
             self.refilling = True
         if self.refilling:
+            self._drop_search()
             observe = getattr(self.strategy, "observe", None)
             if callable(observe):  # a learner still counts the reward of steps it did not decide
                 observe(w.to_fireview(self.team), list(self.team).index(self.id))
@@ -200,7 +211,8 @@ class Brigade:
         choice = self.strategy.choose(view, me_idx)
         if choice is None:
             self.target = None
-            return Rest("no target")
+            return self._search(time, position)
+        self._drop_search()
         bid = int(view.static.building_ids[int(choice)])
         if not w.is_building(bid):
             log.warning("brigade %d: strategy chose %d, not a building; resting", self.id, bid)
@@ -223,6 +235,71 @@ class Brigade:
         if path is None:
             return Rest("target unreachable")
         return Move(tuple(path), reason=f"approach {bid}")
+
+    # ----- searching
+
+    def _drop_search(self) -> None:
+        self.search_target = None
+        self.world.search_claims.pop(self.id, None)
+
+    def _search_wanted(self, time: int, position: int) -> np.ndarray:
+        """Building indices worth a look: inflammable, not seen for SEARCH_REVISIT_AFTER steps, not where we
+        stand, not near a team mate's search target (unless that leaves none)."""
+        w = self.world
+        static = w.static
+        stale = static.inflammable & (w.last_seen < time - SEARCH_REVISIT_AFTER)
+        stale |= static.inflammable & (w.last_seen == NEVER_SEEN)
+        here = static.index_of.get(position)
+        if here is not None:
+            stale[here] = False
+        wanted = np.flatnonzero(stale)
+        claimed = [static.index_of[b] for mate, b in w.search_claims.items()
+                   if mate != self.id and mate in self.team and b in static.index_of]
+        if wanted.size and claimed:
+            d = static.building_xy[wanted][:, None, :] - static.building_xy[claimed][None, :, :]
+            far = (np.einsum("ijk,ijk->ij", d, d) >= SEARCH_SPREAD_MM ** 2).all(axis=1)
+            if far.any():
+                wanted = wanted[far]
+            else:  # everything left is near a mate's target: at least avoid the very same building
+                taken = np.isin(wanted, claimed)
+                if not taken.all():
+                    wanted = wanted[~taken]
+        return wanted
+
+    def _search(self, time: int, position: int | None) -> Action:
+        """Walk toward a building not seen recently; rest when there is none we can reach.
+
+        The target is kept until it has been seen again (or becomes unreachable) so a brigade sweeps instead
+        of dithering; a new one is the nearest by path among `_search_wanted` (ties broken deterministically).
+        """
+        w = self.world
+        if position is None or position not in w.graph.index:
+            self._drop_search()
+            return Rest("own position unknown")
+        if w.is_building(position):
+            w.mark_seen(position, time)  # standing inside it: we know its state
+        static = w.static
+        current = self.search_target
+        if current is not None:
+            i = static.index_of.get(current)
+            if i is None or w.last_seen[i] >= time - SEARCH_REVISIT_AFTER:
+                current = None
+            else:
+                path = w.graph.path(position, current)
+                if path is not None and len(path) > 1:
+                    return Move(tuple(path), reason=f"search {current}")
+                current = None
+        self._drop_search()
+        wanted = self._search_wanted(time, position)
+        if wanted.size == 0:
+            return Rest("nothing to search")
+        found = w.graph.nearest(position, static.building_ids[wanted].tolist(), cache=False)
+        if found is None or len(found[2]) < 2:
+            return Rest("nothing reachable to search")
+        target, _, path = found
+        self.search_target = int(target)
+        w.search_claims[self.id] = int(target)
+        return Move(tuple(path), reason=f"search {target}")
 
     # ----- refilling
 

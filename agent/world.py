@@ -205,10 +205,12 @@ class AreaGraph:
         i = self.index.get(int(a))
         return i is not None and int(b) in self.neighbour_sets[i]
 
-    def tree_to(self, targets: Iterable[int]) -> tuple[list[float], list[int]]:
+    def tree_to(self, targets: Iterable[int], cache: bool = True) -> tuple[list[float], list[int]]:
         """(distance to the nearest target, next area index on the way) for every area (cached).
 
         `targets` are area *indices*. Unreachable areas have distance inf and next -1; targets have next -1.
+        With ``cache=False`` a tree not cached yet is not stored either (one-off target sets, e.g. a search's
+        stale buildings, would only push the trees of refill places and fires out of the cache).
         """
         key = tuple(sorted(set(int(t) for t in targets)))
         hit = self._trees.get(key)
@@ -235,6 +237,8 @@ class AreaGraph:
                     nxt[u] = v
                     heapq.heappush(heap, (nd, u))
         result = (dist, nxt)
+        if not cache:
+            return result
         self._trees[key] = result
         if len(self._trees) > self.CACHE_SIZE:
             self._trees.popitem(last=False)
@@ -248,11 +252,11 @@ class AreaGraph:
             j = nxt[j]
         return out
 
-    def _route(self, source: int, target_idx: Iterable[int]) -> tuple[float, list[int]] | None:
+    def _route(self, source: int, target_idx: Iterable[int], cache: bool = True) -> tuple[float, list[int]] | None:
         s = self.index.get(int(source))
         if s is None:
             return None
-        dist, nxt = self.tree_to(target_idx)
+        dist, nxt = self.tree_to(target_idx, cache)
         if not math.isfinite(dist[s]):
             return None
         return dist[s], self._walk(nxt, s)
@@ -271,12 +275,13 @@ class AreaGraph:
             return math.inf
         return self.tree_to((t,))[0][s]
 
-    def nearest(self, source: int, targets: Iterable[int]) -> tuple[int, float, list[int]] | None:
+    def nearest(self, source: int, targets: Iterable[int],
+                cache: bool = True) -> tuple[int, float, list[int]] | None:
         """The reachable target area nearest to `source` by path: (its id, the distance, the path)."""
         idx = [self.index[t] for t in (int(x) for x in targets) if t in self.index]
         if not idx:
             return None
-        route = self._route(source, idx)
+        route = self._route(source, idx, cache)
         if route is None:
             return None
         return route[1][-1], route[0], route[1]

@@ -68,7 +68,7 @@ def test_eof_mid_run_ends_cleanly():
 
     s = asyncio.run(run_against(script))
     assert s.brigades[0].end_reason == "eof" and s.exit_code == EXIT_CODES["eof"] == 0
-    assert s.brigades[0].steps == 1 and s.brigades[0].commands == {"Rest": 1}
+    assert s.brigades[0].steps == 1 and s.brigades[0].commands == {"Move": 1}  # no fire known: search
     assert "eof" in s.reason
 
 
@@ -170,7 +170,7 @@ def test_handshake_and_commands_on_the_wire():
     connect, ack, c3, c4 = seen
     assert connect.version == 2 and connect.requested_entity_types == (4364,)
     assert ack.request_id == connect.request_id and ack.agent_id == worlds.BRIGADE
-    assert [type(c).__name__ for c in (c3, c4)] == ["AKRest", "AKRest"]
+    assert [type(c).__name__ for c in (c3, c4)] == ["AKMove", "AKMove"]  # no fire known: search
     assert (c3.time, c4.time) == (3, 4) and c3.agent_id == worlds.BRIGADE
 
 

@@ -57,7 +57,7 @@ def test_nothing_before_ignoreuntil_then_one_command_per_step():
     w = worlds.strip_world()
     b = Brigade(worlds.BRIGADE, w, Target(None))
     assert b.decide(1) is None and b.decide(2) is None
-    assert b.decide(3) == Rest("no target")
+    assert b.decide(3) == Move((1, 101), reason="search 101")  # no fire known: look at the nearest building
     assert b.stats.steps == 1
 
 

@@ -52,7 +52,5 @@ def test_kernel_scenario_on_a_missing_map_is_a_usage_error(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv", [["kernel", "--help"], ["kernel-scenario", "--help"], ["bench", "kernel", "--help"]])
 def test_help_works(argv, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 0
+    assert main(argv) == 0
     assert "usage:" in capsys.readouterr().out
