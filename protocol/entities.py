@@ -69,6 +69,18 @@ def _find(properties: tuple[Property, ...], urn: int) -> Property | None:
     return None
 
 
+# Shared by Entity and EntityChange (NamedTuples cannot share a base class with methods).
+def _get(self, urn: int) -> Property | None:
+    """The property with this URN, or None if the entity does not carry it."""
+    return _find(self.properties, urn)
+
+
+def _value(self, urn: int, default: PropertyValue | None = None) -> PropertyValue | None:
+    """The value of a defined property, else `default`."""
+    p = _find(self.properties, urn)
+    return p.value if p is not None and p.defined else default
+
+
 class Entity(NamedTuple):
     """An entity of the initial world (KAConnectOK): type URN, id, properties in wire order."""
 
@@ -76,14 +88,8 @@ class Entity(NamedTuple):
     id: int
     properties: tuple[Property, ...] = ()
 
-    def get(self, urn: int) -> Property | None:
-        """The property with this URN, or None if the entity does not carry it."""
-        return _find(self.properties, urn)
-
-    def value(self, urn: int, default: PropertyValue | None = None) -> PropertyValue | None:
-        """The value of a defined property, else `default`."""
-        p = _find(self.properties, urn)
-        return p.value if p is not None and p.defined else default
+    get = _get
+    value = _value
 
 
 class EntityChange(NamedTuple):
@@ -93,12 +99,8 @@ class EntityChange(NamedTuple):
     id: int
     properties: tuple[Property, ...] = ()
 
-    def get(self, urn: int) -> Property | None:
-        return _find(self.properties, urn)
-
-    def value(self, urn: int, default: PropertyValue | None = None) -> PropertyValue | None:
-        p = _find(self.properties, urn)
-        return p.value if p is not None and p.defined else default
+    get = _get
+    value = _value
 
 
 @dataclass(frozen=True, slots=True)

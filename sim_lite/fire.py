@@ -66,6 +66,7 @@ import numpy as np
 from agent.fireview import BURNING as CODE_BURNING
 from agent.fireview import (
     BURNT_OUT,
+    FLOOR_HEIGHT_M,
     HEATING,
     INFERNO,
     MINOR_DAMAGE,
@@ -114,7 +115,7 @@ class FireParams:
     burn_rate_sd: float = _key(0.02, "resq-fire.burn-rate-variance")
     ignition_factor: float = _key(1.5)  # hard-coded
     min_burn_fraction: float = _key(0.005)  # hard-coded
-    floor_height: float = _key(3.0)  # hard-coded, m
+    floor_height: float = _key(FLOOR_HEIGHT_M)  # hard-coded, m
     wooden_capacity: float = _key(1.1, "resq-fire.wooden_capacity")
     steel_capacity: float = _key(1.0, "resq-fire.steel_capacity")
     concrete_capacity: float = _key(1.5, "resq-fire.concrete_capacity")
