@@ -110,6 +110,7 @@ class _Connection:
         self.decoder = FrameDecoder()
         self.pending: list[bytes] = []
         self.recorder = recorder
+        self.closed = False
 
     async def send(self, message: Any) -> None:
         frame = encode_frame(m.encode_message(message))
@@ -149,13 +150,19 @@ class _Connection:
             raise _End("protocol-error", str(exc)) from None
 
     async def close(self) -> None:
+        """Close the socket and the recording; safe to call twice and under cancellation."""
+        if self.closed:
+            return
+        self.closed = True
+        self.writer.close()  # schedules the transport's close even if the wait below is cancelled
         try:
-            self.writer.close()
-            await self.writer.wait_closed()
-        except (ConnectionError, OSError):
-            pass
-        if self.recorder is not None:
-            self.recorder.close()
+            if self.recorder is not None:
+                self.recorder.close()
+        finally:
+            try:
+                await self.writer.wait_closed()
+            except (ConnectionError, OSError):
+                pass
 
 
 class _Team:
@@ -278,7 +285,6 @@ async def run_brigades(
     team = _Team(policy, say)
     results: list[BrigadeResult] = []
     tasks: list[asyncio.Task] = []
-    refused: str | None = None
     record_path = Path(record_dir) if record_dir is not None else None
     if record_path is not None:
         record_path.mkdir(parents=True, exist_ok=True)
@@ -302,6 +308,42 @@ async def run_brigades(
             result.water_sent, result.targets = s.water_sent, sorted(s.targets)
             await conn.close()
 
+    conns: list[_Connection] = []
+    try:
+        refused = await _connect_all(host, port, limit, team, policy, results, tasks, conns, record_path,
+                                     connect_timeout, stall_timeout, play, say)
+        if tasks:
+            await asyncio.gather(*tasks)
+    finally:
+        # Cancelled or interrupted (SIGTERM/Ctrl-C raise KeyboardInterrupt anywhere): end every brigade task
+        # and close every socket while the loop still runs, so nothing is left pending when it closes.
+        await _shut_down(tasks, conns)
+    if team.world is not None:
+        end_episode = getattr(policy, "end_episode", None)
+        if callable(end_episode):
+            end_episode(team.world.to_fireview(team.team))
+    return _summarise(results, refused, team, _time.monotonic() - started)
+
+
+async def _shut_down(tasks: list[asyncio.Task], conns: list[_Connection]) -> None:
+    pending = [t for t in tasks if not t.done()]
+    for t in pending:
+        t.cancel()
+    if pending:
+        await asyncio.gather(*pending, return_exceptions=True)
+    for conn in conns:
+        await conn.close()
+
+
+async def _connect_all(host: str, port: int, limit: int | None, team: _Team, policy: Any,
+                       results: list[BrigadeResult], tasks: list[asyncio.Task], conns: list[_Connection],
+                       record_path: Path | None, connect_timeout: float, stall_timeout: float,
+                       play: Callable[..., Any], say: Callable[[str], None]) -> str | None:
+    """Connect brigades until `limit` or the kernel refuses; each connected one plays in its own task.
+
+    Returns the kernel's reason if it refused a connection (KAConnectError), else None.
+    """
+    refused: str | None = None
     request_id = 0
     while limit is None or request_id < limit:
         request_id += 1
@@ -317,6 +359,7 @@ async def run_brigades(
             result.trace = str(record_path / f"firebrigade-{request_id}.jsonl.gz")
             recorder = _Recorder(Path(result.trace), kernel=f"{host}:{port}")
         conn = _Connection(reader, writer, recorder)
+        conns.append(conn)
         try:
             reply = await _handshake(conn, request_id, connect_timeout if not tasks else stall_timeout)
         except _End as end:
@@ -345,14 +388,7 @@ async def run_brigades(
         brigade = Brigade(result.agent_id, world, policy, team.team)
         results.append(result)
         tasks.append(asyncio.create_task(play(conn, brigade, result)))
-
-    if tasks:
-        await asyncio.gather(*tasks)
-    if team.world is not None:
-        end_episode = getattr(policy, "end_episode", None)
-        if callable(end_episode):
-            end_episode(team.world.to_fireview(team.team))
-    return _summarise(results, refused, team, _time.monotonic() - started)
+    return refused
 
 
 def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, seconds: float) -> RunSummary:
@@ -376,6 +412,52 @@ def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, s
     )
 
 
+#: How many further KeyboardInterrupts `run_brigades_sync` absorbs while it winds the run down.
+_INTERRUPTS_WHILE_STOPPING = 20
+
+
 def run_brigades_sync(host: str, port: int, brigades: int | str, policy: Any, **kwargs: Any) -> RunSummary:
-    """`run_brigades` for callers without an event loop."""
-    return asyncio.run(run_brigades(host, port, brigades, policy, **kwargs))
+    """`run_brigades` for callers without an event loop.
+
+    Callers turn SIGTERM into KeyboardInterrupt, which Python raises wherever the main thread is, often inside
+    a brigade's task. Then the run is cancelled and the loop kept running until every task has finished and
+    every socket is closed, and only then is the KeyboardInterrupt re-raised: no task is destroyed pending,
+    no transport outlives its loop.
+    """
+    loop = asyncio.new_event_loop()
+    main = loop.create_task(run_brigades(host, port, brigades, policy, **kwargs))
+    interrupt: KeyboardInterrupt | None = None
+    try:
+        try:
+            return loop.run_until_complete(main)
+        except KeyboardInterrupt as exc:
+            interrupt = exc
+        for _ in range(_INTERRUPTS_WHILE_STOPPING):
+            main.cancel()
+            try:
+                loop.run_until_complete(main)
+            except KeyboardInterrupt:
+                continue  # the same interrupt surfacing again from a task that was finishing
+            except BaseException:  # noqa: BLE001 - cancelled or failed while stopping: nothing to report
+                pass
+            if main.done():
+                break
+        raise interrupt
+    finally:
+        _close_loop(loop)
+
+
+def _close_loop(loop: asyncio.AbstractEventLoop) -> None:
+    """Finish whatever tasks are left (none, normally), then close the loop."""
+    try:
+        left = [t for t in asyncio.all_tasks(loop) if not t.done()]
+        for t in left:
+            t.cancel()
+        if left:
+            loop.run_until_complete(asyncio.gather(*left, return_exceptions=True))
+        loop.run_until_complete(loop.shutdown_asyncgens())
+        loop.run_until_complete(loop.shutdown_default_executor())
+    except KeyboardInterrupt:
+        log.warning("interrupted again while closing the event loop")
+    finally:
+        loop.close()
