@@ -122,6 +122,7 @@ class Brigade:
         self.refill_place: int | None = None
         self.target: int | None = None
         self.search_target: int | None = None  # building we walk toward while no fire is known
+        self._search_since = 0  # step at which search_target was picked
         self.stats = BrigadeStats()
         self.last_view: FireView | None = None
         self.stuck_moves = 0  # consecutive Move commands after which our position did not change
@@ -282,7 +283,7 @@ class Brigade:
         current = self.search_target
         if current is not None:
             i = static.index_of.get(current)
-            if i is None or w.last_seen[i] >= time - SEARCH_REVISIT_AFTER:
+            if i is None or w.last_seen[i] >= self._search_since:  # seen since we picked it: done
                 current = None
             else:
                 path = w.graph.path(position, current)
@@ -298,6 +299,7 @@ class Brigade:
             return Rest("nothing reachable to search")
         target, _, path = found
         self.search_target = int(target)
+        self._search_since = time
         w.search_claims[self.id] = int(target)
         return Move(tuple(path), reason=f"search {target}")
 

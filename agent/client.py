@@ -15,6 +15,8 @@ from __future__ import annotations
 import asyncio
 import datetime as _dt
 import logging
+import signal
+import threading
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -126,7 +128,10 @@ class _Connection:
         """The next decoded message; raises `_End` on EOF, reset, stall or a malformed frame."""
         while not self.pending:
             try:
-                chunk = await asyncio.wait_for(self.reader.read(READ_CHUNK), timeout)
+                # asyncio.timeout, not wait_for: on 3.11 wait_for can swallow a cancellation that arrives
+                # as data does, and a flooded brigade would then never stop.
+                async with asyncio.timeout(timeout):
+                    chunk = await self.reader.read(READ_CHUNK)
             except TimeoutError:
                 raise _End("stalled", f"no frame from the kernel for {timeout:g} s") from None
             except (ConnectionError, OSError) as exc:
@@ -349,7 +354,8 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
         request_id += 1
         result = BrigadeResult(request_id=request_id)
         try:
-            reader, writer = await asyncio.wait_for(asyncio.open_connection(host, port), connect_timeout)
+            async with asyncio.timeout(connect_timeout):
+                reader, writer = await asyncio.open_connection(host, port)
         except (TimeoutError, OSError) as exc:
             result.end_reason, result.detail = "connect-failed", f"cannot connect to {host}:{port}: {exc}"
             results.append(result)
@@ -412,39 +418,70 @@ def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, s
     )
 
 
-#: How many further KeyboardInterrupts `run_brigades_sync` absorbs while it winds the run down.
-_INTERRUPTS_WHILE_STOPPING = 20
+#: Seconds `run_brigades_sync` gives a run to wind down after a KeyboardInterrupt it did not see coming.
+_STOP_GRACE_S = 5.0
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def run_brigades_sync(host: str, port: int, brigades: int | str, policy: Any, **kwargs: Any) -> RunSummary:
     """`run_brigades` for callers without an event loop.
 
-    Callers turn SIGTERM into KeyboardInterrupt, which Python raises wherever the main thread is, often inside
-    a brigade's task. Then the run is cancelled and the loop kept running until every task has finished and
-    every socket is closed, and only then is the KeyboardInterrupt re-raised: no task is destroyed pending,
-    no transport outlives its loop.
+    Callers turn SIGTERM (and SIGINT) into KeyboardInterrupt. Raised wherever the main thread happens to be,
+    that would land inside asyncio's own callbacks and leave tasks pending and transports open when the loop
+    closes. So while the run plays, a signal whose handler is a Python function (one that raises) instead
+    cancels the run, which ends every brigade task and closes every socket (see `run_brigades`); then the
+    caller's handler is back in place and KeyboardInterrupt is raised, as the caller expects.
     """
     loop = asyncio.new_event_loop()
     main = loop.create_task(run_brigades(host, port, brigades, policy, **kwargs))
-    interrupt: KeyboardInterrupt | None = None
+    stopped_by: list[int] = []
+
+    def stop(signum: int) -> None:
+        if not stopped_by:  # a second signal must not cancel the clean-up itself
+            log.info("signal %d: stopping the brigades", signum)
+            main.cancel()
+        stopped_by.append(signum)
+
+    previous = _take_over_signals(loop, stop)
     try:
         try:
-            return loop.run_until_complete(main)
-        except KeyboardInterrupt as exc:
-            interrupt = exc
-        for _ in range(_INTERRUPTS_WHILE_STOPPING):
+            summary = loop.run_until_complete(main)
+        except asyncio.CancelledError:
+            if not stopped_by:
+                raise
+        except KeyboardInterrupt:  # raised before our handlers were in place, or from another thread's loop
             main.cancel()
-            try:
-                loop.run_until_complete(main)
-            except KeyboardInterrupt:
-                continue  # the same interrupt surfacing again from a task that was finishing
-            except BaseException:  # noqa: BLE001 - cancelled or failed while stopping: nothing to report
-                pass
-            if main.done():
-                break
-        raise interrupt
+            loop.run_until_complete(asyncio.wait([main], timeout=_STOP_GRACE_S))
+            raise
     finally:
+        _give_back_signals(loop, previous)
         _close_loop(loop)
+    if stopped_by:
+        raise KeyboardInterrupt(f"signal {stopped_by[0]}")
+    return summary
+
+
+def _take_over_signals(loop: asyncio.AbstractEventLoop, stop: Callable[[int], None]) -> dict[int, Any]:
+    """Route the stop signals that currently raise (a Python handler) to `stop`; returns the old handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    taken: dict[int, Any] = {}
+    for sig in _STOP_SIGNALS:
+        old = signal.getsignal(sig)
+        if not callable(old):  # SIG_DFL / SIG_IGN / None: the caller did not ask for an exception
+            continue
+        try:
+            loop.add_signal_handler(sig, stop, int(sig))
+        except (NotImplementedError, RuntimeError, ValueError):
+            continue
+        taken[int(sig)] = old
+    return taken
+
+
+def _give_back_signals(loop: asyncio.AbstractEventLoop, previous: dict[int, Any]) -> None:
+    for sig, old in previous.items():
+        loop.remove_signal_handler(sig)
+        signal.signal(sig, old)
 
 
 def _close_loop(loop: asyncio.AbstractEventLoop) -> None:

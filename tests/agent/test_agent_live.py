@@ -37,7 +37,9 @@ def test_brigades_fight_fires_on_the_real_kernel(tmp_path):
     home = _rcrs_home()
     from tools.kernel import launch
 
-    with launch(home, "test", think_time_ms=100, timesteps=TIMESTEPS, run_dir=tmp_path / "run") as kernel:
+    # netns: the kernel binds every interface; a loopback-only namespace keeps it off the network.
+    with launch(home, "test", think_time_ms=100, timesteps=TIMESTEPS, run_dir=tmp_path / "run",
+                netns=True) as kernel:
         summary = run_brigades_sync(kernel.host, kernel.port, "all", make_strategy("extinguish_nearest_to_me"),
                                     stall_timeout=60.0, record_dir=tmp_path / "traces")
         result = kernel.wait(timeout=120, terms=False)

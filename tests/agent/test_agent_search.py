@@ -65,6 +65,13 @@ def test_keeps_its_search_target_until_seen():
     sense(w, 4, me=(worlds.BRIGADE, 4))
     assert b.decide(4) == Move((4, 5, 6, 106), reason="search 106")
     assert b.search_target == 106 and w.search_claims == {worlds.BRIGADE: 106}
+    # Early in the run too (nothing seen yet): pushed nearer another building, it keeps its target.
+    w = worlds.strip_world()
+    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
+    sense(w, 3, me=(worlds.BRIGADE, 3))
+    assert b.decide(3) == Move((3, 2, 1, 101), reason="search 101")
+    sense(w, 4, me=(worlds.BRIGADE, 5))
+    assert b.decide(4) == Move((5, 4, 3, 2, 1, 101), reason="search 101")
 
 
 def test_stops_searching_and_fights_once_a_fire_is_seen():
