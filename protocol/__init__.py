@@ -70,6 +70,8 @@ Decoded ``urn`` fields (Entity, EntityChange, Property) are plain ints; they com
 members. Tuples, never lists, everywhere in decoded values (so messages compare by value).
 """
 
+from ._values import decode_changeset, decode_entities
+from ._wire import iter_fields, read_varint
 from .connection import Connection
 from .entities import ChangeSet, Config, Edge, Entity, EntityChange, Point, Property
 from .errors import ConfigError, DecodeError, EncodeError, FrameError, MessageError, ProtocolError, TraceError
@@ -135,4 +137,6 @@ __all__ = [
     "encode_frame", "encode_message", "split_frame",
     "PartialFrame", "TO_AGENT", "TO_KERNEL", "Trace", "TraceFrame", "TraceHeader", "TraceReader", "TraceWriter",
     "iter_trace", "read_trace",
+    # Wire-level pieces for other RCRS protobuf files (the kernel's game log, tools/kernel/gamelog.py).
+    "decode_changeset", "decode_entities", "iter_fields", "read_varint",
 ]

@@ -19,9 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from protocol import schema
-from protocol._values import decode_changeset, decode_entities
-from protocol._wire import iter_fields, read_varint
+from protocol import decode_changeset, decode_entities, iter_fields, read_varint, schema
 from protocol.errors import DecodeError
 from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
 from sim_lite.score import Score, Scorer, civilian_score
