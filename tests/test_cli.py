@@ -44,3 +44,9 @@ def test_usage_error_is_one_line_under_python_dash_m(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "firebrigade: error:" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_group_alone_shows_its_commands_and_fails(capsys):
+    assert cli.main(["trace"]) == 2
+    out = capsys.readouterr().out
+    assert "check" in out and "replay" in out

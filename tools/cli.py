@@ -65,8 +65,7 @@ class CommandLine:
         p = node.sub.add_parser(leaf, help=help, description=help)
         if add_arguments is not None:
             add_arguments(p)
-        p.set_defaults(_run=run, _parser=p)
-
+        p.set_defaults(_run=run)
 
     def flag_alias(self, command: str, flag: str, target: str) -> None:
         """Make `firebrigade COMMAND ... FLAG ...` mean `firebrigade TARGET ...` (e.g. `evaluate --live`)."""
@@ -101,7 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     run = getattr(args, "_run", None)
     if run is None:
         # A group name alone ("firebrigade trace"): show what it holds.
-        cli.parser.parse_args([*argv, "--help"])
+        try:
+            cli.parser.parse_args([*argv, "--help"])
+        except SystemExit:
+            pass
         return 2
     try:
         code = run(args)
