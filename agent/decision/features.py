@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.fireview import BURNT_OUT, FireView, MapStatic, on_fire
+from agent.fireview import BURNT_OUT, NEIGHBOUR_RADIUS_MM, FireView, MapStatic, on_fire
 
 FREE_EDGE_LEVELS = 5
 DISTANCE_LEVELS = 3
@@ -61,7 +61,9 @@ FEATURE_LAYOUT = (
     ("volume", VOLUME_LEVELS),
 )
 # Bump when the meaning of a feature changes (not its bin edges): tables of another definition are refused.
-FEATURE_DEFINITION = "compass-sector-free-edges-50m/nearest-fire-distances/inflammable-volume-fraction/v2"
+# Tables record this; it names the neighbour radius freeEdges depends on, so a changed radius refuses old tables.
+FEATURE_DEFINITION = (f"compass-sector-free-edges-{NEIGHBOUR_RADIUS_MM / 1000:g}m"
+                      "/nearest-fire-distances/inflammable-volume-fraction/v2")
 
 # Compass sectors, in the order N, E, S, W.
 SECTOR_NAMES = ("N", "E", "S", "W")
