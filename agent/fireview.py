@@ -10,6 +10,7 @@ shared by every view of that map; only the dynamic arrays change from step to st
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,8 @@ import numpy as np
 # Fieryness codes (PROTOCOL.md §5.6). "On fire" is HEATING, BURNING or INFERNO.
 UNBURNT, HEATING, BURNING, INFERNO = 0, 1, 2, 3
 WATER_DAMAGE, MINOR_DAMAGE, MODERATE_DAMAGE, SEVERE_DAMAGE, BURNT_OUT = 4, 5, 6, 7, 8
+#: Refuge fieryness codes at which the fire simulator refuses to refill (PROTOCOL.md §5.2).
+REFUGE_NO_REFILL_FIERYNESS = frozenset((INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE))
 
 FLOOR_HEIGHT_M = 3.0  # the fire simulator's hard-coded floor height (SIMULATION.md §1.1)
 HP_MAX = 10000  # every human's starting HP in RCRS (PROTOCOL.md §5.7)
@@ -40,6 +43,22 @@ class FireConfig:
     tank_maximum: int = 15000  # fire.tank.maximum
     refill_rate: int = 1500  # fire.tank.refill_rate (refuge)
     hydrant_refill_rate: int = 400  # fire.tank.refill_hydrant_rate
+
+    @classmethod
+    def from_config(cls, lookup: Callable[[str, int], int]) -> FireConfig:
+        """Build from a config: `lookup(key, default)` returns the integer value of an agent-visible key."""
+        defaults = cls()
+        return cls(**{name: lookup(key, getattr(defaults, name)) for name, key in FIRE_CONFIG_KEYS.items()})
+
+
+# The agent-visible config key behind each FireConfig field (PROTOCOL.md §4.2): the one mapping every world reads.
+FIRE_CONFIG_KEYS = {
+    "max_distance": "fire.extinguish.max-distance",
+    "max_water_per_step": "fire.extinguish.max-sum",
+    "tank_maximum": "fire.tank.maximum",
+    "refill_rate": "fire.tank.refill_rate",
+    "hydrant_refill_rate": "fire.tank.refill_hydrant_rate",
+}
 
 
 @dataclass(frozen=True, eq=False)
