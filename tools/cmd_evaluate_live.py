@@ -10,9 +10,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from agent.atomic import atomic_write
 from tools import live_eval as le
 from tools.cli import UsageError, brigade_count
-from tools.finetune import Progress, write_text_atomic
+from tools.finetune import Progress
 
 HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
 
@@ -105,9 +106,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(table, end="")
     if args.markdown is not None:
-        write_text_atomic(args.markdown, table)
+        atomic_write(args.markdown, table)
     if args.json_file is not None:
-        write_text_atomic(args.json_file, json.dumps(summary, indent=1) + "\n")
+        atomic_write(args.json_file, json.dumps(summary, indent=1) + "\n")
     return 0
 
 

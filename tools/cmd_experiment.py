@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 from agent.decision.qtable import QTable, QTableError
 from tools import experiments
 from tools.cli import UsageError
-from tools.cmd_train import hyper_from
+from tools.cmd_train import add_learning_arguments, hyper_from
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,14 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", type=Path, metavar="DIR", help="learning curves of expert and newbie per map (PNGs)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
-    g = p.add_argument_group("learning (seed §5.1 defaults)")
-    h = experiments.Hyperparameters()
-    g.add_argument("--alpha", type=float, default=h.alpha, help=f"learning rate α (default {h.alpha})")
-    g.add_argument("--gamma", type=float, default=h.gamma, help=f"discount γ (default {h.gamma})")
-    g.add_argument("--epsilon-start", type=float, default=h.epsilon_start, help="newbie's first ε (default 1.0)")
-    g.add_argument("--epsilon-decay", type=float, default=h.epsilon_decay, help="ε ← ε·decay per episode (0.9)")
-    g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
-                   help=f"expert's first ε (default {h.lesson_epsilon})")
+    add_learning_arguments(p, epsilon_start_help="newbie's first ε", lesson_epsilon_help="expert's first ε")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
             expert = QTable.load(args.expert)
         except QTableError as exc:
             raise UsageError(str(exc)) from None
-    rule = experiments.Convergence(**{**experiments.EXPERIMENT_RULE.to_json(), "max_episodes": args.episodes})
+    rule = dataclasses.replace(experiments.EXPERIMENT_RULE, max_episodes=args.episodes)
 
     def progress(level: str, who: str, rec) -> None:
         if not args.quiet:

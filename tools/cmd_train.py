@@ -22,18 +22,26 @@ from tools.cli import UsageError
 DEFAULT_OUT = "qtable-trained.npz"
 
 
-def add_training_flags(p: argparse.ArgumentParser) -> None:
-    """Hyper-parameters and the convergence rule, shared by `train`, `experiment` and `bench train`."""
-    h, c = training.Hyperparameters(), training.Convergence()
+def add_learning_arguments(p: argparse.ArgumentParser, *, epsilon_start_help: str = "ε of lesson 1's first episode",
+                           lesson_epsilon_help: str = "ε at the start of every later lesson") -> argparse._ArgumentGroup:
+    """The SARSA rates (read back by `hyper_from`), shared by `train`, `bench train` and `experiment`."""
+    h = training.Hyperparameters()
     g = p.add_argument_group("learning (seed §5.1 defaults)")
     g.add_argument("--alpha", type=float, default=h.alpha, help=f"learning rate α (default {h.alpha})")
     g.add_argument("--gamma", type=float, default=h.gamma, help=f"discount γ (default {h.gamma})")
     g.add_argument("--epsilon-start", type=float, default=h.epsilon_start,
-                   help=f"ε of lesson 1's first episode (default {h.epsilon_start})")
+                   help=f"{epsilon_start_help} (default {h.epsilon_start})")
     g.add_argument("--epsilon-decay", type=float, default=h.epsilon_decay,
                    help=f"ε ← ε·decay after every episode (default {h.epsilon_decay})")
     g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
-                   help=f"ε at the start of every later lesson (default {h.lesson_epsilon})")
+                   help=f"{lesson_epsilon_help} (default {h.lesson_epsilon})")
+    return g
+
+
+def add_training_flags(p: argparse.ArgumentParser) -> None:
+    """Hyper-parameters and the convergence rule, shared by `train` and `bench train`."""
+    h, c = training.Hyperparameters(), training.Convergence()
+    g = add_learning_arguments(p)
     g.add_argument("--reward", choices=sorted(READINGS), default=h.reward,
                    help=f"reading of the seed's reward (agent/decision/reward.py; default {h.reward})")
     g.add_argument("--average-early", action=argparse.BooleanOptionalAction, default=h.average_early,
@@ -90,8 +98,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 class Progress:
     """One self-overwriting line on stderr."""
 
-    def __init__(self, enabled: bool) -> None:
+    def __init__(self, enabled: bool, max_episodes: int) -> None:
         self.enabled = enabled and sys.stderr is not None
+        self.max_episodes = max_episodes
         self.lesson = ""
 
     def start(self, spec: training.LessonSpec) -> None:
@@ -175,8 +184,7 @@ def run(args: argparse.Namespace) -> int:
             table = QTable.load(args.init)
         except QTableError as exc:
             raise UsageError(str(exc)) from None
-    progress = Progress(not args.quiet)
-    progress.max_episodes = rule.max_episodes
+    progress = Progress(not args.quiet, rule.max_episodes)
     sink = CsvSink(args.csv)
 
     def on_lesson_done(result: training.CurriculumResult) -> None:

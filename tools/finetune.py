@@ -232,13 +232,8 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """The project's atomic write (temp file, fsync, rename): readers see the old file or the new one."""
-    atomic_write(path, text)
-
-
 def save_state(path: Path, state: FinetuneState) -> None:
-    write_text_atomic(path, json.dumps(state.to_json(), indent=1, sort_keys=True, allow_nan=False) + "\n")
+    atomic_write(path, json.dumps(state.to_json(), indent=1, sort_keys=True, allow_nan=False) + "\n")
 
 
 def load_state(path: Path) -> FinetuneState:
@@ -298,11 +293,11 @@ class Progress:
         return "[" + "#" * filled + "-" * (self.width - filled) + "]"
 
     @staticmethod
-    def eta(rows: Sequence[EpisodeRow], remaining: int) -> str:
-        if not rows or remaining <= 0:
+    def eta(walls: Sequence[float], remaining: int) -> str:
+        """Time left for `remaining` items at the mean wall time of the last ten measured ones."""
+        if not walls or remaining <= 0:
             return "--" if remaining > 0 else "0s"
-        recent = [r.wall_s for r in rows[-10:]]
-        return format_duration(remaining * float(np.mean(recent)))
+        return format_duration(remaining * float(np.mean(walls[-10:])))
 
     def started(self, episode: int, attempt: int) -> None:
         if self.tty:
@@ -319,7 +314,7 @@ class Progress:
             f"episode {row.episode:>3}/{self.total} {self.bar(row.episode)} score {row.score:7.3f} "
             f"(buildings {row.building_term:.3f}, civilians {row.civilian_term:.3f})  reward {row.reward_sum:9.1f}  "
             f"ε {row.epsilon:.3f}  steps {row.steps}  extinguish {row.extinguish_commands}  "
-            f"{row.wall_s:5.1f} s  ETA {self.eta(rows, remaining)}"
+            f"{row.wall_s:5.1f} s  ETA {self.eta([r.wall_s for r in rows], remaining)}"
         )
 
     def note(self, text: str) -> None:
@@ -384,7 +379,7 @@ def _open_run(req: FinetuneRequest) -> tuple[FinetuneState, QTable]:
         state = FinetuneState(settings=req.settings, episodes_target=req.episodes, csv_path=str(csv_path),
                               epsilon=float(table.epsilon.current), rng_state=rng.bit_generator.state)
         pending.unlink(missing_ok=True)
-        write_text_atomic(csv_path, csv_text([]))
+        atomic_write(csv_path, csv_text([]))
         save_state(state_path, state)
         return state, table
 
@@ -421,7 +416,7 @@ def _open_run(req: FinetuneRequest) -> tuple[FinetuneState, QTable]:
                                 "changed outside this run; refusing to resume")
         table = _load_table(out)
     # The CSV is derived data: rebuild it from the commit record so it matches exactly.
-    write_text_atomic(Path(state.csv_path), csv_text(state.rows))
+    atomic_write(Path(state.csv_path), csv_text(state.rows))
     return state, table
 
 

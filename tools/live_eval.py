@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.strategies import STRATEGY_NAMES, make_strategy
 from tools.evaluation import mean_ci95, paired_difference
-from tools.finetune import EpisodeFailed, EpisodeOutcome, Progress, format_duration, write_text_atomic
+from tools.finetune import EpisodeFailed, EpisodeOutcome, Progress
 
 log = logging.getLogger(__name__)
 
@@ -165,7 +166,7 @@ def run_live_evaluation(
             kept = read_runs(runs_file)
             done = {r.key: r for r in kept}
             # Rewrite without a torn last line, so runs appended now start on a clean line.
-            write_text_atomic(runs_file, "".join(json.dumps(asdict(r)) + "\n" for r in kept))
+            atomic_write(runs_file, "".join(json.dumps(asdict(r)) + "\n" for r in kept))
         elif runs_file.exists() and runs_file.stat().st_size:
             raise LiveEvalError(f"{runs_file} exists; pass --resume to continue it or choose another file")
     plan = [(sc, seed, c) for sc in scenarios for seed in seeds for c in contenders]
@@ -200,8 +201,7 @@ def run_live_evaluation(
         runs.append(run)
         if progress is not None:
             remaining = total - k
-            recent = [r.wall_s for r in runs[-10:] if r.key not in done]
-            eta = format_duration(remaining * float(np.mean(recent))) if recent else "--"
+            eta = progress.eta([r.wall_s for r in runs if r.key not in done], remaining)  # resumed runs took no time
             progress.note(f"run {k:>3}/{total} {progress.bar(k)} {sc.name:<16} {c.name:<22} seed {seed:<3} "
                           f"score {run.score:7.3f} (buildings {run.building_term:.3f})  {run.wall_s:5.1f} s  "
                           f"ETA {eta}")

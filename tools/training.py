@@ -67,17 +67,14 @@ from __future__ import annotations
 import csv
 import io
 import logging
-import os
 import time
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
 from agent.decision.reward import reward_reading
@@ -735,7 +732,7 @@ def train_curriculum(
 
 
 # ---------------------------------------------------------------------------------------------------------
-# CSV output (one row per episode), written atomically.
+# CSV output (one row per episode); callers write it atomically.
 
 
 def episodes_csv(records: Sequence[EpisodeRecord]) -> str:
@@ -747,14 +744,9 @@ def episodes_csv(records: Sequence[EpisodeRecord]) -> str:
     return buf.getvalue()
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Text written with the project's `agent.atomic.atomic_write` (temp file + fsync + rename)."""
-    return atomic_write(path, text)
-
-
 __all__ = [
     "CSV_COLUMNS", "LESSONS", "Convergence", "ConvergenceTracker", "CurriculumResult", "EpisodeRecord",
     "Hyperparameters", "LessonMap", "LessonResult", "LessonSpec", "build_lesson", "build_lesson_map",
     "converged_at", "episode_score", "episodes_csv", "lesson_spec", "parse_lessons", "play_episode",
-    "policy_signature", "train_curriculum", "train_on_maps", "write_text_atomic",
+    "policy_signature", "train_curriculum", "train_on_maps",
 ]
