@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from agent.decision import rules
-from agent.fireview import FireConfig, FireView, on_fire
+from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig, FireView, on_fire
 from agent.world import NEVER_SEEN, WorldModel
 from protocol.urn import EntityURN, PropertyURN
 
@@ -42,8 +42,6 @@ log = logging.getLogger(__name__)
 #: Rough travel speed of a rescue agent, mm per step (≈0.7 m/s over 60 s, PROTOCOL §5.3). Only used to
 #: weigh a nearer slow hydrant against a farther fast refuge; never a kernel limit.
 TRAVEL_MM_PER_STEP = 40000.0
-#: Refuge fieryness codes at which the fire simulator refuses to refill (PROTOCOL §5.2).
-REFUGE_NO_REFILL_FIERYNESS = frozenset((3, 6, 7))
 #: Consecutive moves without any change of position after which a brigade counts as stuck.
 STUCK_AFTER = 3
 #: Steps after which a seen building is worth another look: perception is line of sight only, and a fire
@@ -169,12 +167,11 @@ class Brigade:
             return None
         d = static.building_xy[burning] - np.asarray(my_xy)
         d2 = np.einsum("ij,ij->i", d, d)
-        ok = d2 <= float(cfg.max_distance) ** 2
-        if not ok.any():
+        # The nearest burning building is in range exactly when any is; the range rule lives in `rules`.
+        _, bid, i = min(zip(d2.tolist(), static.building_ids[burning].tolist(), burning.tolist(), strict=True))
+        if not rules.in_range(my_xy, static.building_xy[i], cfg):
             return None
-        cand = burning[ok]
-        best = min(zip(d2[ok].tolist(), static.building_ids[cand].tolist(), strict=True))
-        return Extinguish(int(best[1]), amount)
+        return Extinguish(int(bid), amount)
 
     def _decide(self, time: int) -> Action:
         w = self.world

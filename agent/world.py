@@ -30,17 +30,11 @@ import numpy as np
 from agent.fireview import HP_MAX, UNBURNT, FireConfig, FireView, MapStatic
 from protocol.entities import ChangeSet, Entity
 from protocol.errors import ConfigError
-from protocol.urn import BUILDING_TYPES, ENTITY_PROPERTIES, EntityURN, PropertyURN
+from protocol.urn import AREA_TYPES, BUILDING_TYPES, ENTITY_PROPERTIES, HUMAN_TYPES, EntityURN, PropertyURN
 
 log = logging.getLogger(__name__)
 
 P = PropertyURN
-AREA_TYPES: frozenset[int] = frozenset(
-    (EntityURN.ROAD, EntityURN.HYDRANT, *BUILDING_TYPES)
-)
-HUMAN_TYPES: frozenset[int] = frozenset(
-    (EntityURN.CIVILIAN, EntityURN.FIRE_BRIGADE, EntityURN.AMBULANCE_TEAM, EntityURN.POLICE_FORCE)
-)
 #: Building types the fire simulator can burn; refuges and the centres are non-inflammable (PROTOCOL §5.1).
 INFLAMMABLE_TYPES: frozenset[int] = frozenset((EntityURN.BUILDING, EntityURN.GAS_STATION))
 _BUILDING_CODES = frozenset(int(t) for t in BUILDING_TYPES)

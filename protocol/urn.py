@@ -206,6 +206,12 @@ BUILDING_TYPES: frozenset[EntityURN] = frozenset(
     (EntityURN.BUILDING, EntityURN.REFUGE, EntityURN.GAS_STATION, EntityURN.FIRE_STATION,
      EntityURN.AMBULANCE_CENTRE, EntityURN.POLICE_OFFICE)
 )
+#: Area entity types: what a move path may hold (roads, hydrants and the Building family).
+AREA_TYPES: frozenset[EntityURN] = frozenset((EntityURN.ROAD, EntityURN.HYDRANT, *BUILDING_TYPES))
+#: Human entity types: what a rescue or load may target.
+HUMAN_TYPES: frozenset[EntityURN] = frozenset(
+    (EntityURN.CIVILIAN, EntityURN.FIRE_BRIGADE, EntityURN.AMBULANCE_TEAM, EntityURN.POLICE_FORCE)
+)
 
 # Code -> member lookups used by the decoder: a dict get is far cheaper than calling the enum.
 MESSAGE_BY_CODE: dict[int, MessageURN] = {m.value: m for m in MessageURN}

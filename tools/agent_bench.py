@@ -176,19 +176,6 @@ def time_team_paths(name: str, ok_payload: bytes, rng: np.random.Generator) -> P
 # ------------------------------------------------------------------------------------------- Sakae
 
 
-def _read_cfg(config_dir: Path) -> dict[str, str]:
-    """`key: value` lines of every .cfg in a map's config folder (later files do not override earlier)."""
-    out: dict[str, str] = {}
-    for cfg in sorted(config_dir.glob("*.cfg")):
-        for line in cfg.read_text(encoding="utf-8", errors="replace").splitlines():
-            line = line.split("#", 1)[0].strip()
-            if not line or line.startswith("!") or ":" not in line:
-                continue
-            key, value = (s.strip() for s in line.split(":", 1))
-            out.setdefault(key, value)
-    return out
-
-
 AGENT_CONFIG_KEYS = (
     "kernel.agents.think-time", "kernel.agents.ignoreuntil", "kernel.startup.connect-time",
     "fire.tank.maximum", "fire.tank.refill_rate", "fire.tank.refill_hydrant_rate", "fire.extinguish.max-sum",
@@ -249,7 +236,10 @@ def synthesise_connect_ok(map_dir: Path, scenario: Path | None = None, *, seed: 
             Property.of(P.X, int(city.road_xy[i, 0])), Property.of(P.Y, int(city.road_xy[i, 1])),
             Property.of(P.EDGES, _edges(rings[rid], rid, owners, nbs)),
         )))
-    cfg = _read_cfg(Path(map_dir) / "config")
+    from sim_lite.rcrs_cfg import read_cfgs
+
+    # Every .cfg of the map's config folder; reversed name order so the first file by name wins a clash.
+    cfg = read_cfgs(sorted((Path(map_dir) / "config").glob("*.cfg"), reverse=True))
     tank = int(cfg.get("fire.tank.maximum", "15000"))
     xy = {int(a): (int(x), int(y)) for a, (x, y) in zip(city.building_ids, city.building_xy, strict=True)}
     xy.update({int(a): (int(x), int(y)) for a, (x, y) in zip(city.road_ids, city.road_xy, strict=True)})

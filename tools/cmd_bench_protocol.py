@@ -24,6 +24,7 @@ from pathlib import Path
 from protocol import TraceError, decode_message, read_trace, schema
 from protocol.urn import MessageURN
 from tools.cli import UsageError
+from tools.cmd_trace import trace_files
 
 HELP = "time our decode of KA_CONNECT_OK / KA_SENSE vs protobuf parse + one field walk; target <= 2x"
 TARGET_RATIO = 2.0
@@ -107,18 +108,9 @@ def _mean_us(fn: Callable[[bytes], object], frames: list[bytes], loops: int) -> 
 
 
 def _collect(paths: list[Path], max_frames: int) -> dict[str, list[bytes]]:
-    files: list[Path] = []
-    for p in paths:
-        if p.is_dir():
-            files.extend(sorted(p.glob("*.jsonl.gz")))
-        elif p.is_file():
-            if p.name.endswith(".jsonl.gz"):  # a shell glob may also catch the traces' README
-                files.append(p)
-        else:
-            raise UsageError(f"no such trace file or directory: {p}")
-    if not files:
-        raise UsageError(f"no traces (*.jsonl.gz) in {', '.join(map(str, paths))}")
+    files, _ = trace_files(paths)  # other files are skipped: a shell glob may also catch the traces' README
     found: dict[str, list[bytes]] = {k: [] for k in KINDS}
+    kind_of = {code: name for name, code in KINDS.items()}
     for f in files:
         try:
             trace = read_trace(f)
@@ -128,9 +120,9 @@ def _collect(paths: list[Path], max_frames: int) -> dict[str, list[bytes]]:
             payload = frame.payload
             if len(payload) < 3 or payload[0] != 0x08:
                 continue
-            for name, code in KINDS.items():
-                if _varint2(payload) == code:
-                    found[name].append(payload)
+            name = kind_of.get(_varint2(payload))
+            if name is not None:
+                found[name].append(payload)
     for name, frames in found.items():
         if len(frames) > max_frames:  # spread evenly so every trace is represented
             step = len(frames) / max_frames

@@ -41,7 +41,7 @@ def _print_text(r: TraceCheck, quiet: bool) -> None:
 TRACE_SUFFIX = ".jsonl.gz"
 
 
-def _trace_files(paths: list[Path]) -> tuple[list[Path], list[Path]]:
+def trace_files(paths: list[Path]) -> tuple[list[Path], list[Path]]:
     """(trace files to check, other files skipped)."""
     files: list[Path] = []
     skipped: list[Path] = []
@@ -60,7 +60,7 @@ def _trace_files(paths: list[Path]) -> tuple[list[Path], list[Path]]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    files, skipped = _trace_files(args.files)
+    files, skipped = trace_files(args.files)
     for p in skipped:
         print(f"firebrigade: skipping {p}: not a trace file (*{TRACE_SUFFIX})", file=sys.stderr)
     results = []

@@ -30,15 +30,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from agent.decision import rules
+from agent.fireview import FireConfig
 from protocol import messages as m
 from protocol.errors import ProtocolError
 from protocol.framing import FrameDecoder, encode_frame, split_frame
-from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
+from protocol.urn import AREA_TYPES, BUILDING_TYPES, HUMAN_TYPES, EntityURN, PropertyURN
 
 log = logging.getLogger(__name__)
 
 P = PropertyURN
-_AREAS = frozenset((EntityURN.ROAD, EntityURN.HYDRANT, *BUILDING_TYPES))
 NO_MORE_AGENTS = "No more agents"
 #: Actions a fire brigade may sensibly send (Rescue: FBs are the only rescuers in this server, §5.4).
 FIRE_BRIGADE_ACTIONS = (m.AKRest, m.AKMove, m.AKExtinguish, m.AKRescue)
@@ -116,14 +117,14 @@ class _WorldFacts:
             x, y = e.value(P.X), e.value(P.Y)
             if x is not None and y is not None:
                 self.xy[e.id] = (x, y)
-            if e.urn in _AREAS:
+            if e.urn in AREA_TYPES:
                 edges = e.value(P.EDGES) or ()
                 self.neighbours[e.id] = frozenset(ed.neighbour for ed in edges if ed.neighbour != 0)
         cfg = ok.config
         self.ignore_until = cfg.get_int("kernel.agents.ignoreuntil")
         self.think_time = cfg.get_int("kernel.agents.think-time") / 1000.0
-        self.max_distance = cfg.get_int("fire.extinguish.max-distance")
-        self.max_sum = cfg.get_int("fire.extinguish.max-sum")
+        self.fire = FireConfig(max_distance=cfg.get_int("fire.extinguish.max-distance"),
+                               max_water_per_step=cfg.get_int("fire.extinguish.max-sum"))
         self.agent = ok.agent_id
         me = next(e for e in ok.entities if e.id == ok.agent_id)
         self.position = me.value(P.POSITION)
@@ -431,8 +432,7 @@ class ReplayKernel:
         elif isinstance(msg, m.AKMove):
             self._check_move(msg, t, f)
         elif isinstance(msg, m.AKRescue):
-            if f.types.get(msg.target) not in (EntityURN.CIVILIAN, EntityURN.FIRE_BRIGADE,
-                                               EntityURN.AMBULANCE_TEAM, EntityURN.POLICE_FORCE):
+            if f.types.get(msg.target) not in HUMAN_TYPES:
                 rep.add(t, "rescue-target", f"rescue target {msg.target} is not a known human")
 
     def _check_extinguish(self, msg: m.AKExtinguish, t: int, f: _WorldFacts) -> None:
@@ -442,16 +442,16 @@ class ReplayKernel:
             return
         if msg.water <= 0:
             rep.add(t, "extinguish-water", f"water {msg.water} <= 0")
-        if msg.water > f.max_sum:
-            rep.add(t, "extinguish-water", f"water {msg.water} > fire.extinguish.max-sum {f.max_sum}")
+        if msg.water > f.fire.max_water_per_step:
+            rep.add(t, "extinguish-water",
+                    f"water {msg.water} > fire.extinguish.max-sum {f.fire.max_water_per_step}")
         if f.water is not None and msg.water > f.water:
             rep.add(t, "extinguish-water", f"water {msg.water} > the {f.water} in the tank")
         bxy = f.xy.get(msg.target)
         ax, ay = f.agent_xy
-        if bxy is not None and ax is not None and ay is not None:
+        if bxy is not None and ax is not None and ay is not None and not rules.in_range((ax, ay), bxy, f.fire):
             d = math.hypot(bxy[0] - ax, bxy[1] - ay)
-            if d > f.max_distance:
-                rep.add(t, "extinguish-range", f"target {msg.target} is {d:.0f} mm away > {f.max_distance}")
+            rep.add(t, "extinguish-range", f"target {msg.target} is {d:.0f} mm away > {f.fire.max_distance}")
 
     def _check_move(self, msg: m.AKMove, t: int, f: _WorldFacts) -> None:
         rep = self.report
