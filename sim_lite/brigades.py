@@ -31,7 +31,7 @@ import numpy as np
 
 from agent.decision import rules
 from agent.fireview import INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE, FireConfig
-from sim_lite.roads import PathTable, RoadGraph, walk
+from sim_lite.roads import PathTable, RoadGraph, area_of_walker, walk
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,6 @@ class Brigades:
         self.graph = graph
         self.config = config
         self.building_xy = np.asarray(building_xy, dtype=np.float64)
-        self._bxy = self.building_xy.tolist()
         self.ids = np.asarray(ids, dtype=np.int64)
         n = len(self.ids)
         self.node = [int(s) for s in start_nodes]
@@ -101,7 +100,6 @@ class Brigades:
         self._hydrant_set = set(self.hydrant_nodes.tolist())
         goals = np.concatenate([self.refuge_nodes, self.hydrant_nodes])
         self.refill_table: PathTable | None = graph.table("refill", goals.tolist()) if goals.size else None
-        self.max_d2 = float(config.max_distance) ** 2
 
     @property
     def n(self) -> int:
@@ -110,10 +108,7 @@ class Brigades:
     # ---- where a brigade is -------------------------------------------------------------------------
     def area_node(self, b: int) -> int:
         """The area brigade b is in: its node, or the nearer end of the edge it is walking."""
-        v = self.next[b]
-        if v < 0 or self.offset[b] * 2.0 < self.edge_len[b]:
-            return self.node[b]
-        return v
+        return area_of_walker(self.node[b], self.next[b], self.offset[b], self.edge_len[b])
 
     def area_nodes(self) -> list[int]:
         return [self.area_node(b) for b in range(self.n)]
@@ -159,9 +154,7 @@ class Brigades:
                 continue
             if amount > int(self.water[b]):
                 continue
-            bx, by = self._bxy[target]
-            dx, dy = bx - float(self.xy[b, 0]), by - float(self.xy[b, 1])
-            if dx * dx + dy * dy > self.max_d2:
+            if not rules.in_range(self.xy[b], self.building_xy[target], cfg):
                 continue
             if amount < 0:
                 continue
@@ -196,6 +189,17 @@ class Brigades:
         self.xy[b, 0], self.xy[b, 1] = x, y
 
     # ---- tactics ------------------------------------------------------------------------------------
+    def update_refill_mode(self, b: int, refill_threshold: int | None = None) -> bool:
+        """Enter refill mode when the tank runs low, leave it once full (`agent.decision.rules`); returns
+        whether brigade b is refilling. Without a refuge or hydrant a brigade never enters it."""
+        w = int(self.water[b])
+        if self.refilling[b]:
+            if rules.refill_complete(w, self.config):
+                self.refilling[b] = False
+        elif self.refill_table is not None and rules.needs_refill(w, self.config, refill_threshold):
+            self.refilling[b] = True
+        return self.refilling[b]
+
     def plan(
         self, targets: Sequence[int | None], time: int, refill_threshold: int | None = None
     ) -> list[Command]:
@@ -209,13 +213,7 @@ class Brigades:
                 out.append(Command(REST))  # the kernel would drop anything sent now
                 continue
             w = int(self.water[b])
-            if self.refilling[b] and rules.refill_complete(w, cfg):
-                self.refilling[b] = False
-            elif not self.refilling[b] and self.refill_table is not None and rules.needs_refill(
-                w, cfg, refill_threshold
-            ):
-                self.refilling[b] = True
-            if self.refilling[b]:
+            if self.update_refill_mode(b, refill_threshold):
                 at = self.next[b] < 0 and self.refill_table.dist_list[self.node[b]] == 0.0
                 out.append(Command(REST) if at else Command(MOVE, goal=self.refill_table))
                 continue

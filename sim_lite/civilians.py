@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.fireview import HEATING, HP_MAX, INFERNO
+from agent.fireview import HP_MAX, on_fire
 
 COLLAPSE, BURY, FIRE = 0, 1, 2  # damage accumulator columns
 PROFILES = ("fire_era", "head")
@@ -177,7 +177,7 @@ class Civilians:
         fire_era = self.profile == "fire_era"
         if fire_era:
             f = np.asarray(fieryness_prev)[self._safe]
-            idx = np.flatnonzero(alive & self.in_building & (f >= HEATING) & (f <= INFERNO))
+            idx = np.flatnonzero(alive & self.in_building & on_fire(f))
             if idx.size:
                 level = np.searchsorted(self._fire_cum, rng.random(idx.size), side="right")
                 self.d[idx, FIRE] += self._fire_amounts[level]
@@ -209,9 +209,9 @@ class CivilianWalk:
     (measured on kernel traces); civilians inside a refuge stay there."""
 
     def __init__(self, civilians: Civilians, graph, start_nodes, refuge_nodes, speed_mm: float) -> None:
-        from sim_lite.roads import walk
+        from sim_lite.roads import area_of_walker, walk
 
-        self._walk = walk
+        self._walk, self._area_of = walk, area_of_walker
         self.civ = civilians
         self.graph = graph
         self.speed = float(speed_mm)
@@ -241,7 +241,7 @@ class CivilianWalk:
             )
             self.node[c], self.next[c], self.offset[c], self.edge_len[c] = u, v, s, length
             civ.xy[c] = (x, y)
-            area = u if v < 0 or 2.0 * s < length else v
+            area = self._area_of(u, v, s, length)
             civ.building[c] = area if area < self._n_buildings else -1
             civ.in_building[c] = area < self._n_buildings
             civ.in_refuge[c] = v < 0 and u in self._refuges

@@ -57,7 +57,7 @@ from sim_lite.score import Score, Scorer
 
 log = logging.getLogger(__name__)
 
-IGNITION_TEMPERATURE = 47.0  # resq-fire.*_ignition, the same for all three materials
+IGNITION_TEMPERATURE = 47.0  # resq-fire.*_ignition default, for fire models without `ignition_temperature`
 PROFILES = ("fire_era", "head")
 
 
@@ -164,7 +164,7 @@ class FireEnv:
         self._inflammable = city.inflammable
         self._refuge_mask = city.building_urn == REFUGE
         self._hydrant_nodes = np.flatnonzero(city.road_urn == HYDRANT) + city.n_buildings
-        self._scorer = Scorer(city.ground_area * city.floors, city.importance)
+        self._scorer = Scorer(self.static.total_area, city.importance)
         scen = city.scenario
         self._start_fires = [city.building_index(b) for b in (*scen.fires, *extra_fires)]
         starts = [self.graph.node(a) for a in scen.fire_brigades]
@@ -290,18 +290,9 @@ class FireEnv:
         return self.time + 1 >= IGNORE_UNTIL and not self.brigades.refilling[me]
 
     def _update_refill_mode(self) -> None:
-        from agent.decision import rules
-
-        b = self.brigades
-        if b.refill_table is None:
-            return
-        for k in range(b.n):
-            w = int(b.water[k])
-            if b.refilling[k]:
-                if rules.refill_complete(w, self.config):
-                    b.refilling[k] = False
-            elif rules.needs_refill(w, self.config, self.refill_threshold):
-                b.refilling[k] = True
+        """Refill modes after the step, so `awaiting_target` answers for the next one."""
+        for k in range(self.brigades.n):
+            self.brigades.update_refill_mode(k, self.refill_threshold)
 
     def _project_to_end(self, view: FireView) -> dict[str, Any]:
         """Scores at `steps` and the step rewards of the steps left, once the fire is over for good.
@@ -338,7 +329,10 @@ class FireEnv:
             return False
         if on_fire(self._fier).any():
             return False
-        return not bool((self._temp[self._inflammable] >= IGNITION_TEMPERATURE).any())
+        # The fire model's own per-building ignition temperatures (from the map's config); the constant only
+        # serves fire models that do not expose them.
+        t_ign = getattr(self.fire, "ignition_temperature", IGNITION_TEMPERATURE)
+        return not bool((self._temp >= t_ign)[self._inflammable].any())
 
     def _view(self) -> FireView:
         civ = self.civilians

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_lite.city import BUILDING, GAS_STATION, HYDRANT, REFUGE, ROAD, City, Scenario
+from sim_lite.geometry import centroid, signed_area
 
 
 @dataclass(frozen=True)
@@ -162,15 +163,15 @@ def generate_city(rng: np.random.Generator, options: CityOptions | None = None, 
         building_ids=b_ids_arr,
         building_urn=urn,
         building_apexes=b_rings,
-        building_xy=np.array([_centroid(r) for r in b_rings], dtype=np.float64).reshape(-1, 2),
-        ground_area=np.array([int(abs(_shoelace(r)) / 1e6) for r in b_rings], dtype=np.int64),
+        building_xy=np.array([np.trunc(centroid(r)) for r in b_rings], dtype=np.float64).reshape(-1, 2),
+        ground_area=np.array([int(abs(signed_area(r)) / 1e6) for r in b_rings], dtype=np.int64),
         floors=floors.astype(np.int64),
         code=code.astype(np.int64),
         importance=importance,
         road_ids=np.asarray(road_ids, dtype=np.int64),
         road_urn=r_urn,
         road_apexes=road_rings,
-        road_xy=np.array([_centroid(r) for r in road_rings], dtype=np.float64).reshape(-1, 2),
+        road_xy=np.array([np.trunc(centroid(r)) for r in road_rings], dtype=np.float64).reshape(-1, 2),
         area_neighbours={a: tuple(sorted(set(v))) for a, v in neighbours.items()},
         scenario=scenario,
     )
@@ -203,19 +204,3 @@ def _norm(p: Sequence[float]) -> np.ndarray:
 def _rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
     """Counter-clockwise ring without the closing point."""
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
-
-
-def _shoelace(ring: np.ndarray) -> float:
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def _centroid(ring: np.ndarray) -> tuple[float, float]:
-    """Area-weighted centroid, truncated to int mm as the GIS does."""
-    x, y = ring[:, 0], ring[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    a = cross.sum() / 2.0
-    cx = ((x + xn) * cross).sum() / (6.0 * a)
-    cy = ((y + yn) * cross).sum() / (6.0 * a)
-    return float(int(cx)), float(int(cy))

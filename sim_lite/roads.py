@@ -157,6 +157,11 @@ class RoadGraph:
         return count
 
 
+def area_of_walker(u: int, v: int, s: float, length: float) -> int:
+    """The area a walker is in: node u when at a node (v = -1), else the nearer end of the edge u → v."""
+    return u if v < 0 or 2.0 * s < length else v
+
+
 def walk(
     graph: RoadGraph, table: PathTable, u: int, v: int, s: float, length: float, budget: float
 ) -> tuple[int, int, float, float, float, float]:

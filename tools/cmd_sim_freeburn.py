@@ -69,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
         city = load_map(args.map, args.scenario)
     except MapError as exc:
         raise UsageError(str(exc)) from None
-    missing = [b for b in ignite_ids if b not in set(city.building_ids.tolist())]
+    known = set(city.building_ids.tolist())
+    missing = [b for b in ignite_ids if b not in known]
     if missing:
         raise UsageError(f"--ignite: {missing[0]} is not a building of {city.name}")
     indices = [city.building_index(b) for b in ignite_ids]

@@ -77,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
             extra = [int(v) for v in args.ignite.split(",") if v.strip()]
         except ValueError:
             raise UsageError(f"--ignite: expected comma-separated building ids, got {args.ignite!r}") from None
-        unknown = [b for b in extra if b not in set(city.building_ids.tolist())]
+        known = set(city.building_ids.tolist())
+        unknown = [b for b in extra if b not in known]
         if unknown:
             raise UsageError(f"--ignite: {unknown[0]} is not a building of {args.map}")
     cfg_dir = Path(args.map) / "config"
