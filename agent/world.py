@@ -78,14 +78,9 @@ class KernelConfig:
             except ValueError:
                 raise ConfigError(f"kernel config {key!r} is not an integer: {text!r}") from None
 
-        defaults = FireConfig()
-        fire = FireConfig(
-            max_distance=integer("fire.extinguish.max-distance"),
-            max_water_per_step=integer("fire.extinguish.max-sum"),
-            tank_maximum=integer("fire.tank.maximum"),
-            refill_rate=integer("fire.tank.refill_rate", defaults.refill_rate),
-            hydrant_refill_rate=integer("fire.tank.refill_hydrant_rate", defaults.hydrant_refill_rate),
-        )
+        # The extinguish limits and the tank are required; refill rates fall back to the defaults with a warning.
+        required = {"fire.extinguish.max-distance", "fire.extinguish.max-sum", "fire.tank.maximum"}
+        fire = FireConfig.from_config(lambda key, default: integer(key, None if key in required else default))
         return KernelConfig(
             think_time_ms=integer("kernel.agents.think-time"),
             ignore_until=integer("kernel.agents.ignoreuntil"),

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.decision import rules
-from agent.fireview import INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE, FireConfig
+from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig
 from sim_lite.roads import PathTable, RoadGraph, area_of_walker, walk
 
 log = logging.getLogger(__name__)
@@ -43,8 +43,6 @@ IGNORE_UNTIL = 3  # kernel.agents.ignoreuntil: commands at t < 3 are dropped
 
 # Command kinds.
 REST, MOVE, EXTINGUISH = 0, 1, 2
-# A refuge does not refill while it shows one of these (always false for non-inflammable refuges).
-NO_REFILL_FIERYNESS = (INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE)
 # Goals of a move "into range" sit this far inside the extinguish distance, so float rounding of the
 # range test can never leave a brigade at a goal that is a hair out of range.
 RANGE_MARGIN_MM = 1.0
@@ -123,7 +121,7 @@ class Brigades:
             a = self.area_node(b)
             rate = 0
             if a in self._refuge_set:
-                if int(fieryness[a]) not in NO_REFILL_FIERYNESS:
+                if int(fieryness[a]) not in REFUGE_NO_REFILL_FIERYNESS:
                     rate = cfg.refill_rate
             elif a in self._hydrant_set and a not in hydrant_taken:
                 hydrant_taken.add(a)

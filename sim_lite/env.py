@@ -52,6 +52,7 @@ from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECOND
 from sim_lite.city import HYDRANT, REFUGE, City
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
+from sim_lite.rcrs_cfg import read_cfgs
 from sim_lite.roads import RoadGraph
 from sim_lite.score import Score, Scorer
 
@@ -470,17 +471,7 @@ def read_map_config(map_dir: str | Path) -> MapConfig:
     """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps` and the score function
     of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
     cfg = Path(map_dir) / "config"
-    keys: dict[str, str] = {}
-    for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"):
-        path = cfg / name
-        if not path.is_file():
-            continue
-        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-            line = line.split("#", 1)[0].strip()
-            if not line or line.startswith("!") or ":" not in line:
-                continue
-            k, v = line.split(":", 1)
-            keys[k.strip()] = v.strip()
+    keys = read_cfgs(cfg / name for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"))
 
     def num(key: str, default: float) -> float:
         raw = keys.get(key)
@@ -491,14 +482,7 @@ def read_map_config(map_dir: str | Path) -> MapConfig:
         except ValueError:
             raise ValueError(f"{cfg}: {key}={raw!r} is not a number") from None
 
-    d = FireConfig()
-    fc = FireConfig(
-        max_distance=int(num("fire.extinguish.max-distance", d.max_distance)),
-        max_water_per_step=int(num("fire.extinguish.max-sum", d.max_water_per_step)),
-        tank_maximum=int(num("fire.tank.maximum", d.tank_maximum)),
-        refill_rate=int(num("fire.tank.refill_rate", d.refill_rate)),
-        hydrant_refill_rate=int(num("fire.tank.refill_hydrant_rate", d.hydrant_refill_rate)),
-    )
+    fc = FireConfig.from_config(lambda key, default: int(num(key, default)))
     return MapConfig(
         fire_config=fc,
         random_lambda=num("ignition.random.lambda", 0.0),

@@ -78,6 +78,7 @@ from agent.fireview import (
 from sim_lite import cache
 from sim_lite.city import City
 from sim_lite.geometry import cell_coverage, sample_ray_hits, walls_of
+from sim_lite.rcrs_cfg import read_cfgs
 
 log = logging.getLogger(__name__)
 
@@ -130,8 +131,7 @@ class FireParams:
     @classmethod
     def from_config(cls, cfg_dir: str | Path, **overrides) -> FireParams:
         """Values from `<cfg_dir>/resq-fire.cfg` (and `random.seed` from `common.cfg`) where present."""
-        values = _read_cfg(Path(cfg_dir) / "resq-fire.cfg")
-        values.update(_read_cfg(Path(cfg_dir) / "common.cfg"))
+        values = read_cfgs([Path(cfg_dir) / "resq-fire.cfg", Path(cfg_dir) / "common.cfg"])
         kwargs = {}
         for f in dataclasses.fields(cls):
             key = f.metadata.get("key")
@@ -155,21 +155,6 @@ class FireParams:
         )
         row = table[np.where((code == 0) | (code == 1), code, 2)]
         return row[:, 0], row[:, 1], row[:, 2]
-
-
-def _read_cfg(path: Path) -> dict[str, str]:
-    """`key: value` / `key = value` lines of an RCRS config file (includes are not followed)."""
-    out: dict[str, str] = {}
-    if not path.is_file():
-        return out
-    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-        line = line.strip()
-        if not line or line.startswith(("#", "!")):
-            continue
-        cut = min((i for i in (line.find(":"), line.find("=")) if i >= 0), default=-1)
-        if cut > 0:
-            out[line[:cut].strip()] = line[cut + 1 :].strip()
-    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -41,6 +41,7 @@ from sim_lite.city import (
     Scenario,
 )
 from sim_lite.geometry import centroid, signed_area
+from sim_lite.rcrs_cfg import read_cfg
 
 log = logging.getLogger(__name__)
 
@@ -369,16 +370,7 @@ def read_gis_randomisation(cfg_dir: str | Path) -> tuple[dict[int, int] | None, 
     path = Path(cfg_dir) / "gis.cfg"
     if not path.is_file():
         return None, None
-    keys: dict[str, str] = {}
-    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
-        line = line.strip()
-        if not line or line.startswith(("#", "!")):
-            continue
-        for sep in (":", "="):
-            if sep in line:
-                k, v = line.split(sep, 1)
-                keys[k.strip()] = v.strip()
-                break
+    keys = read_cfg(path)
 
     def rates(prefix: str, rate_key: str) -> dict[int, int] | None:
         if keys.get(prefix, "false").lower() != "true":
