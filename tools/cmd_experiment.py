@@ -16,6 +16,8 @@ from tools.cmd_train import add_learning_arguments, hyper_from
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the expert's curriculum and the maps (default 0)")
+    p.add_argument("--seeds", type=int, default=1,
+                   help="run seeds --seed … --seed + N − 1 (each its own expert and maps) and summarise (default 1)")
     p.add_argument("--expert", type=Path, help="use this table as the expert instead of training lessons 1–5")
     p.add_argument("--episodes", type=int, default=experiments.BUDGET,
                    help=f"training episodes per learner and map (default {experiments.BUDGET})")
@@ -29,6 +31,8 @@ def run(args: argparse.Namespace) -> int:
     hyper = hyper_from(args)
     if args.episodes < experiments.WINDOW:
         raise UsageError(f"--episodes must be ≥ {experiments.WINDOW}")
+    if args.seeds < 1:
+        raise UsageError("--seeds must be ≥ 1")
     expert = None
     if args.expert is not None:
         try:
@@ -37,18 +41,24 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
     rule = dataclasses.replace(experiments.EXPERIMENT_RULE, max_episodes=args.episodes)
 
-    def progress(level: str, who: str, rec) -> None:
-        if not args.quiet:
-            print(f"\r{level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}   ",
-                  end="", file=sys.stderr, flush=True)
-
-    if not args.quiet and expert is None:
-        print("training the expert (lessons 1-5) ...", file=sys.stderr, flush=True)
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    results = []
     try:
-        result = experiments.expert_vs_newbie(args.seed, expert=expert, hyper=hyper, rule=rule, on_episode=progress)
+        for seed in seeds:
+            def progress(level: str, who: str, rec, seed=seed) -> None:
+                if not args.quiet:
+                    print(f"\rseed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
+                          f"score={rec.score:.3f}   ", end="", file=sys.stderr, flush=True)
+
+            if not args.quiet and expert is None:
+                print(f"\rseed {seed}: training the expert (lessons 1-5) ...", end="", file=sys.stderr, flush=True)
+            results.append(experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule,
+                                                        on_episode=progress))
     finally:
         if not args.quiet:
             print(file=sys.stderr)
+    result = results[0]
+    summaries = experiments.summarise(results) if len(results) > 1 else []
     pngs = []
     if args.plot is not None:
         from tools import plots
@@ -58,10 +68,15 @@ def run(args: argparse.Namespace) -> int:
             conv = {r.learner: r.converged_at for r in lv.runs}
             greedy = {r.learner: r.checkpoints for r in lv.runs}
             pngs.append(plots.learning_curve(args.plot / f"expert-vs-newbie-{lv.level.name}.png", series,
-                                             title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions)",
+                                             title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions, "
+                                                   f"seed {result.seed})",
                                              converged=conv, checkpoints=greedy))
     if args.json:
-        print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
+        if summaries:
+            print(json.dumps({"seeds": [r.to_json() for r in results], "summary": [x.to_json() for x in summaries],
+                              "plots": [str(p) for p in pngs]}))
+        else:
+            print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
         return 0
     print(f"expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions, {result.budget} episodes "
           f"each; every {experiments.CHECK_EVERY} episodes the greedy table plays {experiments.CHECK_EPISODES} fixed "
@@ -69,7 +84,13 @@ def run(args: argparse.Namespace) -> int:
           f"convergence = first checkpoint from which the greedy score stays within {experiments.BAND:.0%} of the "
           "best final score on that map")
     print()
-    print(result.markdown())
+    if summaries:
+        print(f"over seeds {seeds[0]}–{seeds[-1]} (episode of convergence per seed, in seed order; median in "
+              "brackets, a learner that never converged counting as more than the budget):")
+        print()
+        print(experiments.summary_markdown(summaries, result.budget))
+    else:
+        print(result.markdown())
     for p in pngs:
         print(f"plot: {p}")
     return 0

@@ -1,9 +1,14 @@
 """Seed §5.3 / Table 3: does an "expert" (lessons 1–5) adapt to lesson-6 conditions faster than a "newbie"?
 
 Three fixed scenarios under lesson-6 conditions (kernel extinguish distance and tank), easy / medium / hard:
-more fires, more civilians and a bigger city as the level rises. On each, the expert — the table trained by
-lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are trained with SARSA for
-the same budget of episodes. Final score = mean greedy score of a learner's last checkpoints (below).
+more fires and civilians as the level rises, and a bigger city for the hard one. On each, the expert — the
+table trained by lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are
+trained with SARSA for the same budget of episodes. Final score = mean greedy score of a learner's last checkpoints (below).
+
+**The newbie knows nothing** (`newbie_table`): a zero table whose greedy choice in a state with no learnt
+entry is action 0 (``extinguish_easiest``), the argmax of an all-zero row by index order — what the seed's
+zero table does. (The curriculum's tables default instead to nearest-to-civilian, our evaluation's best fixed
+rule; giving the newbie that default would hand it the conclusion of our evaluation before it has played.)
 
 **Episode of convergence** is read off greedy-policy checkpoints, not off the training scores: a training
 episode is all-or-nothing (≈ 2.0 when the fire is held, ≈ 0 when it is lost) and ε-exploration makes single
@@ -16,9 +21,7 @@ learners; a learner has converged at the first checkpoint from which every later
 ``target − BAND · max(1, target)`` (BAND 0.15: at a target of ≈ 2, one validation episode of eight may be lost).
 Checkpoint 0 is the untrained table, so an expert that already plays the map well converges at episode 0. A
 learner whose greedy score does not stay at the target has not converged ("> budget"). The same rule holds
-for expert and newbie. Note that a zero table is not a random player: its greedy choice in a state without
-known entries is the table's default action (`agent.decision.qtable`, nearest to civilian), so the newbie's
-checkpoint 0 is the best fixed strategy of our evaluation. The mean score of the last `FINAL_WINDOW` training episodes is reported beside it.
+for expert and newbie. The mean score of the last `FINAL_WINDOW` training episodes is reported beside it.
 
 ε: each learner starts as the curriculum would start it — the newbie at ``epsilon_start`` (1.0, a zero
 table knows nothing), the expert at ``lesson_epsilon`` (a later lesson). As a control, the newbie is also
@@ -62,7 +65,9 @@ class Level:
 
 
 LEVELS = (
-    Level("easy", (2, 2), 2, 1),
+    # Not 2×2 blocks: with two fires on a 2×2 city every rule does as well as the blank table's (no map of 20
+    # candidates qualified), so an easy map there would have nothing to learn.
+    Level("easy", (3, 3), 2, 1),
     Level("medium", (3, 3), 3, 2),
     Level("hard", (4, 3), 4, 3),
 )
@@ -76,20 +81,36 @@ CHECK_SEED = 424242  # first validation episode seed
 FINAL_CHECKPOINTS = 3  # checkpoints averaged into a learner's final greedy score
 BAND = 0.15  # relative: converged once greedy scores stay ≥ target − BAND · max(1, target)
 EXPERIMENT_RULE = Convergence(window=WINDOW, patience=10**9, band=0.0, max_episodes=BUDGET)  # never stops early
-CHOICE_SPREAD = 0.5  # a map qualifies when the four paper actions' scores differ by at least this much
+CHOICE_SPREAD = 0.5  # a map qualifies when the best fixed action beats the untrained choice by this much
 CANDIDATES = 40
 
 
-def choice_spread(m: LessonMap) -> float:
-    """max − min legacy score of the four fixed paper actions on the map (one episode each, seed 0)."""
-    scores = [episode_score(play_episode(m, make_strategy(a), 0)) for a in ACTIONS]
-    return max(scores) - min(scores)
+NEWBIE_DEFAULT_ACTION = 0  # argmax of an all-zero row by index order (module docstring)
+
+
+def newbie_table(reward: str) -> QTable:
+    """The seed's newbie: a zero table that has not trained at all (module docstring)."""
+    return QTable.zeros(reward=reward, default_action=NEWBIE_DEFAULT_ACTION)
+
+
+PROBE_EPISODES = 4  # episodes (seeds 0..3) per fixed action when a candidate map is probed
+
+
+def room_to_learn(m: LessonMap) -> float:
+    """How much the best of the four fixed paper actions beats the untrained table's choice on the map
+    (`NEWBIE_DEFAULT_ACTION` everywhere): mean legacy score over `PROBE_EPISODES` episodes. (One episode is not
+    enough: a fire held in most episodes is sometimes lost, and a single probe then misjudges the map.)"""
+    scores = [float(np.mean([episode_score(play_episode(m, make_strategy(a), k)) for k in range(PROBE_EPISODES)]))
+              for a in ACTIONS]
+    return max(scores) - scores[NEWBIE_DEFAULT_ACTION]
 
 
 def experiment_map(level: Level, seed: int) -> LessonMap:
     """The level's fixed scenario: lesson-6 conditions, drawn from (seed, level, k) for k = 0, 1, …; the
-    first candidate on which the choice of fire matters (`choice_spread` ≥ `CHOICE_SPREAD`) is taken, so the
-    experiment measures learning and not a map that every policy wins (or loses) alike."""
+    first candidate with something to learn (`room_to_learn` ≥ `CHOICE_SPREAD`: the choice of fire matters and
+    the untrained choice is a wrong one) is taken. A map that the blank table already plays as well as any rule
+    measures nothing: every learner "converges" at episode 0 (measured: the easy map of the earlier rule,
+    which only asked the four actions to differ, was such a map)."""
     base = lesson_spec(6)
     spec = replace(base, fires=(level.fires, level.fires), civilians=(level.civilians, level.civilians),
                    civilians_near_fire=1, blocks=(level.blocks,), steps=300)
@@ -99,7 +120,7 @@ def experiment_map(level: Level, seed: int) -> LessonMap:
         m = build_lesson_map(spec, 0, rng)[0]
         m.city.name = f"experiment-{level.name}"
         first = first or m
-        if choice_spread(m) >= CHOICE_SPREAD:
+        if room_to_learn(m) >= CHOICE_SPREAD:
             return m
     return first
 
@@ -214,8 +235,8 @@ def expert_vs_newbie(
         runs = []
         for who, table, eps in (
             ("expert", expert.copy(), hyper.lesson_epsilon),
-            ("newbie", QTable.zeros(reward=hyper.reward), hyper.epsilon_start),
-            ("newbie-same-epsilon", QTable.zeros(reward=hyper.reward), hyper.lesson_epsilon),
+            ("newbie", newbie_table(hyper.reward), hyper.epsilon_start),
+            ("newbie-same-epsilon", newbie_table(hyper.reward), hyper.lesson_epsilon),
         ):
             # Same exploration / simulation seed stream for every learner of a map: a paired comparison.
             rng = lesson_rng(seed, EXPERIMENT_LESSON, 10 + LEVELS.index(level))
@@ -236,3 +257,70 @@ def expert_vs_newbie(
             r.converged_at = checkpoint_of_convergence(r.checkpoints, target)
         out.append(LevelResult(level, runs))
     return ExperimentResult(seed, out, expert.provenance, rule.max_episodes)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Several seeds: one seed's table decides little (a greedy score flips between "fire held" and "fire lost"),
+# so the table the README shows is over seeds — each seed its own expert curriculum and its own three maps.
+
+LEARNERS = ("expert", "newbie", "newbie-same-epsilon")
+
+
+def episodes_to_converge(run: Run, budget: int) -> int:
+    """`Run.converged_at`, with a learner that never converged counted as budget + 1 (it needs more)."""
+    return run.converged_at if run.converged_at is not None else budget + 1
+
+
+@dataclass
+class SeedSummary:
+    """One map over several seeds: per learner the episode of convergence of every seed, its median, the
+    greedy score at episode 0 (the head start) and at the end; and on how many seeds the expert converged in
+    fewer episodes than the newbie (and in more)."""
+
+    level: str
+    seeds: list[int]
+    converged: dict[str, list[int | None]]
+    median: dict[str, float]
+    start: dict[str, float]
+    final: dict[str, float]
+    expert_faster: int
+    expert_slower: int
+
+    def to_json(self) -> dict:
+        return dict(self.__dict__)
+
+
+def summarise(results: list[ExperimentResult]) -> list[SeedSummary]:
+    out = []
+    for i, lv in enumerate(results[0].levels):
+        per_seed = [r.levels[i] for r in results]
+        budget = results[0].budget
+        eps = {w: [episodes_to_converge(x.run(w), budget) for x in per_seed] for w in LEARNERS}
+        faster = sum(e < n for e, n in zip(eps["expert"], eps["newbie"], strict=True))
+        slower = sum(e > n for e, n in zip(eps["expert"], eps["newbie"], strict=True))
+        out.append(SeedSummary(
+            level=lv.level.name, seeds=[r.seed for r in results],
+            converged={w: [x.run(w).converged_at for x in per_seed] for w in LEARNERS},
+            median={w: float(np.median(eps[w])) for w in LEARNERS},
+            start={w: float(np.mean([x.run(w).checkpoints[0][1] for x in per_seed])) for w in LEARNERS},
+            final={w: float(np.mean([x.run(w).final for x in per_seed])) for w in LEARNERS},
+            expert_faster=faster, expert_slower=slower))
+    return out
+
+
+def summary_markdown(summaries: list[SeedSummary], budget: int) -> str:
+    def conv(values: list[int | None]) -> str:
+        return ", ".join(str(v) if v is not None else f">{budget}" for v in values)
+
+    lines = ["| map | expert: converged at (median) | newbie: converged at (median) | newbie, expert's ε "
+             "| expert faster / slower | greedy score at episode 0: expert vs newbie | final: expert vs newbie |",
+             "|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        cells = [f"{conv(s.converged[w])} ({s.median[w]:g})" if s.median[w] <= budget
+                 else f"{conv(s.converged[w])} (>{budget})" for w in LEARNERS]
+        cells.append(f"{s.expert_faster} / {s.expert_slower} of {len(s.seeds)}")
+        cells.append(f"{s.start['expert']:.2f} vs {s.start['newbie']:.2f}")
+        cells.append(f"{s.final['expert']:.2f} vs {s.final['newbie']:.2f}")
+        lines.append(f"| {s.level} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
