@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from agent.decision.qtable import QTable, QTableError
@@ -20,6 +19,7 @@ from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
 from tools import evaluation
 from tools.cli import UsageError
+from tools.progress import StatusLine
 
 
 def default_qtable() -> Path:
@@ -85,13 +85,13 @@ def run(args: argparse.Namespace) -> int:
 
     total = len(scenarios) * args.seeds
     done = [0]
+    status = StatusLine(not args.quiet)
 
     def on_case(case: evaluation.Case, outcomes: list) -> None:
         done[0] += 1
-        if not args.quiet:
-            best = max(outcomes, key=lambda o: o.score)
-            print(f"\revaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
-                  f"{best.score:.3f}        ", end="", file=sys.stderr, flush=True)
+        best = max(outcomes, key=lambda o: o.score)
+        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
+                    f"{best.score:.3f}", force=done[0] == total)
 
     pictures: list[Path] = []
 
@@ -112,8 +112,7 @@ def run(args: argparse.Namespace) -> int:
     except (MapError, FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:
-        if not args.quiet:
-            print(file=sys.stderr)
+        status.end()
     if args.png_dir is not None:
         from tools import plots
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 from agent.decision.qtable import QTable, QTableError
 from tools import experiments
 from tools.cli import UsageError
 from tools.cmd_train import add_learning_arguments, hyper_from
+from tools.progress import StatusLine
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,20 +43,19 @@ def run(args: argparse.Namespace) -> int:
 
     seeds = list(range(args.seed, args.seed + args.seeds))
     results = []
+    status = StatusLine(not args.quiet)
     try:
         for seed in seeds:
             def progress(level: str, who: str, rec, seed=seed) -> None:
-                if not args.quiet:
-                    print(f"\rseed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
-                          f"score={rec.score:.3f}   ", end="", file=sys.stderr, flush=True)
+                status.show(f"seed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
+                            f"score={rec.score:.3f}")
 
-            if not args.quiet and expert is None:
-                print(f"\rseed {seed}: training the expert (lessons 1-5) ...", end="", file=sys.stderr, flush=True)
+            if expert is None:
+                status.show(f"seed {seed}: training the expert (lessons 1-5) ...", force=True)
             results.append(experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule,
                                                         on_episode=progress))
     finally:
-        if not args.quiet:
-            print(file=sys.stderr)
+        status.end()
     result = results[0]
     summaries = experiments.summarise(results) if len(results) > 1 else []
     pngs = []

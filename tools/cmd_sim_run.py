@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from tools.cli import UsageError
+from tools.progress import StatusLine
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -104,17 +104,16 @@ def run(args: argparse.Namespace) -> int:
                 raise UsageError(str(exc)) from None
 
     png = Path(args.png) if args.png else None
-    progress = sys.stderr.isatty() and not args.json
+    status = StatusLine(not args.json)
 
     def on_step(view, info) -> None:
-        if progress and (view.time % 10 == 0 or view.time == steps):
-            print(f"\rstep {view.time}/{steps}", end="", file=sys.stderr, flush=True)
+        if view.time % 10 == 0 or view.time == steps:
+            status.show(f"step {view.time}/{steps}", force=view.time == steps)
         if render and args.every and view.time % args.every == 0:
             render(view, png.with_name(f"{png.stem}_t{view.time:03d}{png.suffix or '.png'}"))
 
     result = run_episode(env, strategy, args.seed, on_step=on_step)
-    if progress:
-        print(file=sys.stderr)
+    status.end()
     if render:
         render(env.last_view, png)
     name = args.strategy or f"qtable:{args.qtable}"

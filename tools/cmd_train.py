@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from contextlib import ExitStack
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from agent.decision.qtable import QTable, QTableError
 from agent.decision.reward import READINGS
 from tools import training
 from tools.cli import UsageError
+from tools.progress import StatusLine
 
 DEFAULT_OUT = "qtable-trained.npz"
 
@@ -96,10 +96,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 class Progress:
-    """One self-overwriting line on stderr."""
+    """The training status line: lesson, a bar of its episodes, ε and score; a converged lesson keeps its line."""
 
     def __init__(self, enabled: bool, max_episodes: int) -> None:
-        self.enabled = enabled and sys.stderr is not None
+        self.status = StatusLine(enabled)
         self.max_episodes = max_episodes
         self.lesson = ""
 
@@ -107,20 +107,17 @@ class Progress:
         self.lesson = f"lesson {spec.number} ({spec.name})"
 
     def episode(self, rec: training.EpisodeRecord) -> None:
-        if not self.enabled:
-            return
         width = 20
         filled = min(width, rec.episode * width // max(1, self.max_episodes))
         bar = "#" * filled + "." * (width - filled)
-        mark = " converged" if rec.converged else ""
-        print(f"\r{self.lesson} [{bar}] ep {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}{mark}   ",
-              end="", file=sys.stderr, flush=True)
+        line = f"{self.lesson} [{bar}] ep {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}"
         if rec.converged:
-            print(file=sys.stderr)
+            self.status.end(line + " converged")
+        else:
+            self.status.show(line)
 
     def done(self) -> None:
-        if self.enabled:
-            print(file=sys.stderr)
+        self.status.end()
 
 
 class CsvSink:
