@@ -3,7 +3,8 @@
 Three fixed scenarios under lesson-6 conditions (kernel extinguish distance and tank), easy / medium / hard:
 more fires and civilians as the level rises, and a bigger city for the hard one. On each, the expert — the
 table trained by lessons 1–5 of the curriculum from the same seed — and the newbie — a zero table — are
-trained with SARSA for the same budget of episodes. Final score = mean greedy score of a learner's last checkpoints (below).
+trained with SARSA for the same budget of episodes. Final score = mean greedy score of a learner's last
+checkpoints (below).
 
 **The newbie knows nothing** (`newbie_table`): a zero table whose greedy choice in a state with no learnt
 entry is action 0 (``extinguish_easiest``), the argmax of an all-zero row by index order — what the seed's
@@ -72,6 +73,7 @@ LEVELS = (
     Level("hard", (4, 3), 4, 3),
 )
 
+LEARNERS = ("expert", "newbie", "newbie-same-epsilon")  # the newbie also from the expert's ε (a control)
 BUDGET = 150  # episodes per learner and map
 WINDOW = 8  # training-score moving average (the experiment's learning curves; its rule never stops early)
 FINAL_WINDOW = 16
@@ -209,7 +211,7 @@ class ExperimentResult:
                  "|---|---|---|---|---|---|---|"]
         for lv in self.levels:
             cells = []
-            for who in ("expert", "newbie", "newbie-same-epsilon"):
+            for who in LEARNERS:
                 r = lv.run(who)
                 conv = str(r.converged_at) if r.converged_at is not None else f"> {len(r.result.episodes)}"
                 cells += [f"{r.final:.3f}", conv]
@@ -262,8 +264,6 @@ def expert_vs_newbie(
 # ---------------------------------------------------------------------------------------------------------
 # Several seeds: one seed's table decides little (a greedy score flips between "fire held" and "fire lost"),
 # so the table the README shows is over seeds — each seed its own expert curriculum and its own three maps.
-
-LEARNERS = ("expert", "newbie", "newbie-same-epsilon")
 
 
 def episodes_to_converge(run: Run, budget: int) -> int:
