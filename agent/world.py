@@ -316,6 +316,7 @@ class WorldModel:
         self._build_static()
         self._civ_dirty = True
         self._civ_cache: tuple[np.ndarray, ...] | None = None
+        self._view: tuple[tuple[int, tuple[int, ...]], FireView] | None = None  # see `to_fireview`
         self.merges = 0
 
     # ----- construction
@@ -407,6 +408,7 @@ class WorldModel:
 
     def merge_change(self, eid: int, urn: int, props: Iterable[tuple[int, bool, Any]]) -> None:
         """Merge one entity change: (property code, defined, value) triples, PROTOCOL §4.6."""
+        self._view = None
         e = self.entities.get(eid)
         if e is None:
             if urn not in _ALLOWED:
@@ -451,6 +453,7 @@ class WorldModel:
         self.graph = AreaGraph(ids, self.graph.xy, neighbours)
 
     def delete(self, eid: int) -> None:
+        self._view = None
         e = self.entities.pop(int(eid), None)
         if e is None:
             return
@@ -583,8 +586,13 @@ class WorldModel:
         """This step's FireView for the brigades `team` (their order gives the `me` indices).
 
         Building arrays are copies (a learner may keep last step's view); civilian arrays are rebuilt only
-        when a civilian changed and are never mutated afterwards, so sharing them is safe.
+        when a civilian changed and are never mutated afterwards, so sharing them is safe. Until the world
+        changes (any merge or delete) the same team and time get the same view object back, so the brigades
+        of a team and the team's reward share one view per step, and `QPolicy` analyses it once.
         """
+        key = (self.time, tuple(int(b) for b in team))
+        if self._view is not None and self._view[0] == key:
+            return self._view[1]
         civ = self._civilian_arrays()
         n = len(team)
         bxy = np.zeros((n, 2), dtype=np.float64)
@@ -594,7 +602,7 @@ class WorldModel:
             if loc is not None:
                 bxy[k] = loc
             bw[k] = self.water_of(bid)
-        return FireView(
+        view = FireView(
             static=self.static,
             time=self.time,
             fieryness=self.fieryness.copy(),
@@ -609,6 +617,8 @@ class WorldModel:
             brigade_water=bw,
             config=self.config.fire,
         )
+        self._view = (key, view)
+        return view
 
     def snapshot(self) -> dict[int, tuple[int, dict[int, Any]]]:
         """{id: (type code, {property: value})}: the store as plain data (for comparisons and tests)."""

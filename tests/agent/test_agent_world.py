@@ -198,3 +198,19 @@ def test_shared_team_world_adds_other_brigades():
     v = w.to_fireview([worlds.BRIGADE, worlds.OTHER_BRIGADE])
     assert list(v.brigade_water) == [15000, 7000]
     assert np.allclose(v.brigade_xy[1], (55000, 5000))
+
+
+def test_one_view_per_step_and_team_until_the_world_changes():
+    w = worlds.strip_world()
+    team = [worlds.BRIGADE]
+    v = w.to_fireview(team)
+    assert w.to_fireview(team) is v  # brigades and the team reward of one step share it
+    assert w.to_fireview([worlds.BRIGADE, worlds.OTHER_BRIGADE]) is not v  # another team
+    w.merge(ChangeSet(changes=(EntityChange(E.BUILDING, 101, (Property.of(P.FIERYNESS, 1),)),)))
+    after = w.to_fireview(team)
+    i = w.static.index_of[101]
+    assert after is not v and after.fieryness[i] == 1 and v.fieryness[i] == 0  # the old view is untouched
+    w.merge_sense(KASense(agent_id=worlds.BRIGADE, time=w.time + 1, updates=ChangeSet()))
+    assert w.to_fireview(team) is not after and w.to_fireview(team).time == after.time + 1
+    w.delete(101)
+    assert w.to_fireview(team).fieryness[i] == 0
