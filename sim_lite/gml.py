@@ -101,7 +101,9 @@ def _int_attr(elem: ET.Element, key: str, default: int, where: str) -> int:
 
 
 @dataclass
-class _Area:
+class GmlArea:
+    """One rcr:building or rcr:road of a GML map: id, polygon (mm), neighbours across its edges, attributes."""
+
     id: int
     apexes: np.ndarray
     neighbours: list[int]
@@ -110,7 +112,8 @@ class _Area:
     importance: int = 1
 
 
-def _read_gml(path: Path) -> tuple[list[_Area], list[_Area]]:
+def read_gml_areas(path: Path) -> tuple[list[GmlArea], list[GmlArea]]:
+    """Buildings and roads of an RCRS `map.gml`, in file order (apexes in mm from the map's corner)."""
     root = _parse_xml(path)
     if root.tag != _q(NS_RCR, "map"):
         raise MapError(f"{path}: root element is {root.tag!r}, expected rcr:map")
@@ -152,7 +155,7 @@ def _read_gml(path: Path) -> tuple[list[_Area], list[_Area]]:
             raise MapError(f"{path}: gml:Edge id={eid} needs a start (-) and an end (+) gml:directedNode")
         edges[eid] = (start, end)
 
-    def read_areas(tag: str, with_attributes: bool) -> list[_Area]:
+    def read_areas(tag: str, with_attributes: bool) -> list[GmlArea]:
         areas = []
         for elem in root.iter(_q(NS_RCR, tag)):
             raw_id = elem.get(_q(NS_GML, "id"))
@@ -179,7 +182,7 @@ def _read_gml(path: Path) -> tuple[list[_Area], list[_Area]]:
                         raise MapError(f"{where}: rcr:neighbour={nb!r} is not an entity id") from None
             if len(apexes) < 3:
                 raise MapError(f"{where}: face has {len(apexes)} edges, a polygon needs at least 3")
-            area = _Area(aid, np.array(apexes, dtype=np.float64), neighbours)
+            area = GmlArea(aid, np.array(apexes, dtype=np.float64), neighbours)
             if with_attributes:
                 area.floors = _int_attr(face, "floors", 1, where)
                 area.code = _int_attr(face, "buildingcode", 0, where)
@@ -268,7 +271,7 @@ def load_map(
     random as the kernel's GIS does (rates from the map's `config/gis.cfg`, or the test/Kobe defaults).
     """
     gml_path, scenario_path = resolve_map_files(map_dir, scenario)
-    buildings, roads = _read_gml(gml_path)
+    buildings, roads = read_gml_areas(gml_path)
     if not buildings:
         raise MapError(f"{gml_path}: no rcr:building elements")
     b_ids = {a.id for a in buildings}

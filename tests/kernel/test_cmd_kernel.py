@@ -47,7 +47,7 @@ def test_kernel_scenario_writes_a_valid_scenario(tmp_path, maps_dir, capsys):
 
 def test_kernel_scenario_on_a_missing_map_is_a_usage_error(tmp_path, capsys):
     assert main(["kernel-scenario", "--map", str(tmp_path), "-o", str(tmp_path / "x.xml")]) == 2
-    assert "map file not found" in capsys.readouterr().err
+    assert "map.gml: file not found" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv", [["kernel", "--help"], ["kernel-scenario", "--help"], ["bench", "kernel", "--help"]])

@@ -43,9 +43,9 @@ def test_map_reader_finds_the_test_maps_areas(test_areas):
 def test_map_reader_refuses_a_file_that_is_no_map(tmp_path):
     bad = tmp_path / "map.gml"
     bad.write_text("<html/>")
-    with pytest.raises(MapFilesError, match="not an RCRS GML map"):
+    with pytest.raises(MapFilesError, match="expected rcr:map"):
         read_map_areas(bad)
-    with pytest.raises(MapFilesError, match="not found"):
+    with pytest.raises(MapFilesError, match="file not found"):
         read_map_areas(tmp_path / "missing.gml")
 
 
