@@ -199,20 +199,24 @@ def read_gml_areas(path: Path) -> tuple[list[GmlArea], list[GmlArea]]:
     return buildings, roads
 
 
-_BUILDING_ROLES = {
-    "refuge": "refuges",
-    "gasstation": "gas_stations",
-    "firestation": "fire_stations",
-    "policeoffice": "police_offices",
-    "ambulancecentre": "ambulance_centres",
-    "fire": "fires",
-}
-_HUMANS = {
-    "civilian": "civilians",
-    "firebrigade": "fire_brigades",
-    "policeforce": "police_forces",
-    "ambulanceteam": "ambulance_teams",
-}
+# scenario.xml element -> `Scenario` field, in the order the kernel's own files list them (SIMULATION.md §6).
+SCENARIO_ELEMENTS: tuple[tuple[str, str], ...] = (
+    ("refuge", "refuges"),
+    ("fire", "fires"),
+    ("hydrant", "hydrants"),
+    ("gasstation", "gas_stations"),
+    ("firestation", "fire_stations"),
+    ("policeoffice", "police_offices"),
+    ("ambulancecentre", "ambulance_centres"),
+    ("civilian", "civilians"),
+    ("firebrigade", "fire_brigades"),
+    ("policeforce", "police_forces"),
+    ("ambulanceteam", "ambulance_teams"),
+)
+# Where each field's locations must lie: a building, a road (hydrants), or any area (humans' start areas).
+BUILDING_FIELDS = ("refuges", "fires", "gas_stations", "fire_stations", "police_offices", "ambulance_centres")
+HUMAN_FIELDS = ("civilians", "fire_brigades", "police_forces", "ambulance_teams")
+_FIELD_OF = dict(SCENARIO_ELEMENTS)
 
 
 def read_scenario(path: Path, building_ids: set[int], road_ids: set[int]) -> Scenario:
@@ -229,31 +233,32 @@ def read_scenario(path: Path, building_ids: set[int], road_ids: set[int]) -> Sce
             continue  # collapse input, not part of the city
         raw = elem.get(_q(NS_SCENARIO, "location"))
         where = f"{path}: scenario:{kind} location={raw}"
-        if kind not in _BUILDING_ROLES and kind not in _HUMANS and kind != "hydrant":
+        slot = _FIELD_OF.get(kind)
+        if slot is None:
             log.warning("%s: unknown scenario element ignored", where)
             continue
         try:
             loc = int(raw)  # type: ignore[arg-type]
         except (TypeError, ValueError):
             raise MapError(f"{where}: location is not an entity id") from None
-        if kind in _BUILDING_ROLES:
+        if slot in BUILDING_FIELDS:
             if loc not in building_ids:
                 raise MapError(f"{where}: {loc} is not a building of the map")
-            lists[_BUILDING_ROLES[kind]].append(loc)
+            lists[slot].append(loc)
             if kind == "refuge":
                 raw_beds = elem.get(_q(NS_SCENARIO, "bedCapacity"), str(DEFAULT_BED_CAPACITY))
                 try:
                     lists["refuge_beds"].append(int(raw_beds))
                 except ValueError:
                     raise MapError(f"{where}: bedCapacity={raw_beds!r} is not an integer") from None
-        elif kind == "hydrant":
+        elif slot == "hydrants":
             if loc not in road_ids:
                 raise MapError(f"{where}: {loc} is not a road of the map")
-            lists["hydrants"].append(loc)
+            lists[slot].append(loc)
         else:
             if loc not in building_ids and loc not in road_ids:
                 raise MapError(f"{where}: {loc} is not an area of the map")
-            lists[_HUMANS[kind]].append(loc)
+            lists[slot].append(loc)
     return Scenario(**{k: tuple(v) for k, v in lists.items()})
 
 

@@ -15,28 +15,12 @@ import numpy as np
 
 from agent.atomic import atomic_write
 from sim_lite.city import Scenario
+from sim_lite.gml import BUILDING_FIELDS, HUMAN_FIELDS, NS_SCENARIO, SCENARIO_ELEMENTS
 from tools.kernel.errors import ScenarioError
 from tools.kernel.gmlmap import MapAreas
 
-_NS = "urn:roborescue:map:scenario"
-
-# scenario.xml element <-> Scenario field, in the order the kernel's own files list them.
-_ELEMENTS: tuple[tuple[str, str], ...] = (
-    ("refuge", "refuges"),
-    ("fire", "fires"),
-    ("hydrant", "hydrants"),
-    ("gasstation", "gas_stations"),
-    ("firestation", "fire_stations"),
-    ("policeoffice", "police_offices"),
-    ("ambulancecentre", "ambulance_centres"),
-    ("civilian", "civilians"),
-    ("firebrigade", "fire_brigades"),
-    ("policeforce", "police_forces"),
-    ("ambulanceteam", "ambulance_teams"),
-)
-_FIELD_OF = dict(_ELEMENTS)
-_BUILDING_FIELDS = ("refuges", "fires", "gas_stations", "fire_stations", "police_offices", "ambulance_centres")
-_HUMAN_FIELDS = ("civilians", "fire_brigades", "police_forces", "ambulance_teams")
+_NS = NS_SCENARIO
+_FIELD_OF = dict(SCENARIO_ELEMENTS)
 # Slots an agent must connect for; the kernel waits for each before step 1.
 AGENT_SLOT_FIELDS = ("fire_brigades", "civilians", "police_forces", "ambulance_teams",
                      "fire_stations", "police_offices", "ambulance_centres")
@@ -73,7 +57,7 @@ def scenario_xml(scenario: Scenario, comment: str = "") -> str:
     if comment:
         lines.append(f"<!-- {comment.replace('--', '- -')} -->")
     lines.append(f'<scenario:scenario xmlns:scenario="{_NS}">')
-    for element, name in _ELEMENTS:
+    for element, name in SCENARIO_ELEMENTS:
         for location in getattr(scenario, name):
             lines.append(f'  <scenario:{element} scenario:location="{location}" />')
     lines.append("</scenario:scenario>")
@@ -89,14 +73,14 @@ def check_scenario(scenario: Scenario, areas: MapAreas, *, source: str = "scenar
     """Raise ScenarioError unless every id is the right kind of area of this map and no building has two roles."""
     buildings, roads = areas.buildings, areas.roads
     problems: list[str] = []
-    for name in _BUILDING_FIELDS:
+    for name in BUILDING_FIELDS:
         bad = sorted({i for i in getattr(scenario, name) if i not in buildings})
         if bad:
             problems.append(f"{name} {bad} are not buildings of the map")
     bad = sorted({i for i in scenario.hydrants if i not in roads})
     if bad:
         problems.append(f"hydrants {bad} are not roads of the map")
-    for name in _HUMAN_FIELDS:
+    for name in HUMAN_FIELDS:
         bad = sorted({i for i in getattr(scenario, name) if i not in buildings and i not in roads})
         if bad:
             problems.append(f"{name} start at {bad}, which are not areas of the map")
