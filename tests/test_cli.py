@@ -50,3 +50,18 @@ def test_a_group_alone_shows_its_commands_and_fails(capsys):
     assert cli.main(["trace"]) == 2
     out = capsys.readouterr().out
     assert "check" in out and "replay" in out
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--lessons", "1", "--init"],
+    ["evaluate", "--seeds", "1", "--qtable"],
+    ["experiment", "expert-vs-newbie", "--expert"],
+    ["sim", "run", "--map", "{maps}/test", "--qtable"],
+    ["connect", "--qtable"],
+])
+def test_a_damaged_qtable_is_one_usage_error_naming_the_file_in_every_command(argv, tmp_path, capsys, maps_dir):
+    bad = tmp_path / "table.npz"
+    bad.write_bytes(b"not a zip")
+    assert cli.main([a.format(maps=maps_dir) for a in argv] + [str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"Q-table {bad}: damaged" in err and err.count("\n") == 1

@@ -24,6 +24,19 @@ class UsageError(Exception):
     """Raised by a command for bad user input; printed as one line, exit code 2."""
 
 
+def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.qtable.QTable
+    """A Q-table named on the command line; a missing or damaged file is a UsageError naming it and the fault."""
+    from agent.decision.qtable import (  # here, not at the top: `firebrigade --help` stays fast
+        QTable,
+        QTableError,
+    )
+
+    try:
+        return QTable.load(path)
+    except QTableError as exc:  # QTable.load reports every OSError as a QTableError too
+        raise UsageError(str(exc)) from None
+
+
 def brigade_count(text: str) -> int | str:
     """argparse type of every `--brigades` option: a positive count, or 'all' (every free slot)."""
     if text == "all":

@@ -14,8 +14,7 @@ import time
 
 from agent.decision.strategies import make_strategy
 from tools import training
-from tools.cli import UsageError
-from tools.cmd_train import add_training_flags, hyper_from, rule_from
+from tools.cmd_train import add_training_flags, hyper_from, lessons_from, rule_from
 
 TARGET_SECONDS = 60.0
 
@@ -34,10 +33,7 @@ def _timed(fn):
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        lessons = training.parse_lessons(args.lessons)
-    except ValueError as exc:
-        raise UsageError(f"--lessons: {exc}") from None
+    lessons = lessons_from(args)
     hyper, rule = hyper_from(args), rule_from(args)
     result, wall, cpu = _timed(lambda: training.train_curriculum(lessons, seed=args.seed, hyper=hyper, rule=rule))
     per_lesson = {r.spec.number: len(r.episodes) for r in result.lessons}

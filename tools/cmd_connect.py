@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError, brigade_count
+from tools.cli import UsageError, brigade_count, load_qtable
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,13 +42,9 @@ def _policy(args: argparse.Namespace):  # noqa: ANN202 - a strategy or a QPolicy
             raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(STRATEGY_NAMES)}")
         return make_strategy(args.strategy, rng=rng), None
     from agent.decision.policy import QPolicy
-    from agent.decision.qtable import QTable, QTableError
     from agent.decision.sarsa import Sarsa
 
-    try:
-        table = QTable.load(args.qtable)
-    except (QTableError, OSError) as exc:
-        raise UsageError(f"cannot use Q-table {args.qtable}: {exc}") from None
+    table = load_qtable(args.qtable)
     learner = Sarsa.resume(table, rng) if args.learn else None
     return QPolicy(table, learner=learner), table
 

@@ -14,11 +14,10 @@ import argparse
 import json
 from pathlib import Path
 
-from agent.decision.qtable import QTable, QTableError
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
 from tools import evaluation
-from tools.cli import UsageError
+from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
 
@@ -62,11 +61,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--map {d}: no map/map.gml there (an RCRS map directory holds map/ and config/)")
     table = None
     if not args.no_qtable:
-        path = args.qtable or default_qtable()
-        try:
-            table = QTable.load(path)
-        except QTableError as exc:
-            raise UsageError(str(exc)) from None
+        table = load_qtable(args.qtable or default_qtable())
     scenarios = list(args.scenarios) if args.scenarios else list(evaluation.DEFAULT_SCENARIOS)
     scenarios += [f"{d.name}-{layout}" for d in args.map for layout in evaluation.LAYOUTS
                   if f"{d.name}-{layout}" not in scenarios]

@@ -7,9 +7,8 @@ import dataclasses
 import json
 from pathlib import Path
 
-from agent.decision.qtable import QTable, QTableError
 from tools import experiments
-from tools.cli import UsageError
+from tools.cli import UsageError, load_qtable
 from tools.cmd_train import add_learning_arguments, hyper_from
 from tools.progress import StatusLine
 
@@ -33,12 +32,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--episodes must be ≥ {experiments.WINDOW}")
     if args.seeds < 1:
         raise UsageError("--seeds must be ≥ 1")
-    expert = None
-    if args.expert is not None:
-        try:
-            expert = QTable.load(args.expert)
-        except QTableError as exc:
-            raise UsageError(str(exc)) from None
+    expert = load_qtable(args.expert) if args.expert is not None else None
     rule = dataclasses.replace(experiments.EXPERIMENT_RULE, max_episodes=args.episodes)
 
     seeds = list(range(args.seed, args.seed + args.seeds))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError
+from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
 
@@ -41,14 +41,8 @@ def _strategy(args: argparse.Namespace):
 
     if args.qtable:
         from agent.decision.policy import QPolicy
-        from agent.decision.qtable import QTable, QTableError
 
-        try:
-            return QPolicy(QTable.load(args.qtable))
-        except QTableError as exc:
-            raise UsageError(str(exc)) from None
-        except OSError as exc:
-            raise UsageError(f"Q-table {args.qtable}: {exc}") from None
+        return QPolicy(load_qtable(args.qtable))
     try:
         return make_strategy(args.strategy, rng=np.random.default_rng(args.seed))
     except ValueError as exc:

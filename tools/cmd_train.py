@@ -13,10 +13,10 @@ from contextlib import ExitStack
 from pathlib import Path
 
 from agent.atomic import atomic_path
-from agent.decision.qtable import QTable, QTableError
+from agent.decision.qtable import QTable
 from agent.decision.reward import READINGS
 from tools import training
-from tools.cli import UsageError
+from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
 DEFAULT_OUT = "qtable-trained.npz"
@@ -58,6 +58,14 @@ def add_training_flags(p: argparse.ArgumentParser) -> None:
                    help=f"relative band of the moving average (default {c.band})")
     g.add_argument("--max-episodes", type=int, default=c.max_episodes,
                    help=f"episodes per lesson at most (default {c.max_episodes})")
+
+
+def lessons_from(args: argparse.Namespace) -> list[int]:
+    """`--lessons` of `train` and `bench train` as lesson numbers; a bad range is a UsageError."""
+    try:
+        return training.parse_lessons(args.lessons)
+    except ValueError as exc:
+        raise UsageError(f"--lessons: {exc}") from None
 
 
 def hyper_from(args: argparse.Namespace) -> training.Hyperparameters:
@@ -170,17 +178,9 @@ def reevaluation_check(table: QTable) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        lessons = training.parse_lessons(args.lessons)
-    except ValueError as exc:
-        raise UsageError(f"--lessons: {exc}") from None
+    lessons = lessons_from(args)
     hyper, rule = hyper_from(args), rule_from(args)
-    table = None
-    if args.init is not None:
-        try:
-            table = QTable.load(args.init)
-        except QTableError as exc:
-            raise UsageError(str(exc)) from None
+    table = load_qtable(args.init) if args.init is not None else None
     progress = Progress(not args.quiet, rule.max_episodes)
     sink = CsvSink(args.csv)
 

@@ -292,9 +292,9 @@ class SeedSummary:
 
 def summarise(results: list[ExperimentResult]) -> list[SeedSummary]:
     out = []
+    budget = results[0].budget
     for i, lv in enumerate(results[0].levels):
         per_seed = [r.levels[i] for r in results]
-        budget = results[0].budget
         eps = {w: [episodes_to_converge(x.run(w), budget) for x in per_seed] for w in LEARNERS}
         faster = sum(e < n for e, n in zip(eps["expert"], eps["newbie"], strict=True))
         slower = sum(e > n for e, n in zip(eps["expert"], eps["newbie"], strict=True))
