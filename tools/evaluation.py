@@ -19,11 +19,11 @@ from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
 from agent.decision.strategies import STRATEGY_NAMES, make_strategy
 from agent.fireview import FireConfig
-from sim_lite.city import BUILDING, City, Scenario
+from sim_lite.city import City, Scenario
 from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
 from sim_lite.gml import load_map
 from sim_lite.procgen import CityOptions, generate_city
-from tools.training import make_env, training_city_options
+from tools.training import make_env, paper_fire_layout, training_city_options
 
 # ---------------------------------------------------------------------------------------------------------
 # Statistics: mean and a 95% Student-t interval over seeds; paired differences for "by how much".
@@ -130,28 +130,10 @@ class Layout:
 
 
 LAYOUTS: dict[str, Layout] = {"3fires": Layout(2, 1), "4fires": Layout(3, 1)}
-NEAR_CANDIDATES = 6  # "near": among the 6 buildings closest to the civilian's
-FAR_QUANTILE = 0.75  # "far": among the buildings farther from the civilian than 75 % of all
-
-
 def place_paper_fires(city: City, layout: Layout, rng: np.random.Generator, n_brigades: int) -> Scenario:
-    """A scenario on `city`: one civilian in an ordinary building, `layout.near` fires among its nearest
-    buildings, `layout.far` fires in the far quarter of the city, brigades on random roads."""
-    ordinary = np.flatnonzero(city.building_urn == BUILDING)
-    if ordinary.size < NEAR_CANDIDATES + layout.far + 2:
-        raise ValueError(f"{city.name}: {ordinary.size} ordinary buildings are too few for a paper scenario")
-    xy = city.building_xy
-    # The civilian's building: away from the map edge, so its near fires can surround it.
-    centre = xy[ordinary].mean(axis=0)
-    d_centre = np.linalg.norm(xy[ordinary] - centre, axis=1)
-    inner = ordinary[d_centre <= np.quantile(d_centre, 0.6)]
-    civ = int(rng.choice(inner))
-    others = ordinary[ordinary != civ]
-    d = np.linalg.norm(xy[others] - xy[civ], axis=1)
-    order = np.argsort(d, kind="stable")
-    near = rng.choice(others[order[:NEAR_CANDIDATES]], size=layout.near, replace=False)
-    far_pool = others[d >= np.quantile(d, FAR_QUANTILE)]
-    far = rng.choice(far_pool, size=layout.far, replace=False)
+    """A scenario on `city`: one civilian, `layout.near` fires next to it and `layout.far` far from it
+    (`tools.training.paper_fire_layout`), brigades on random roads."""
+    civ, near, far = paper_fire_layout(city, layout.near, layout.far, rng)
     roads = rng.choice(len(city.road_ids), size=n_brigades, replace=True)
     ids = city.building_ids
     return replace(

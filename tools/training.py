@@ -354,26 +354,37 @@ def lesson_rng(seed: int, lesson: int, purpose: int) -> np.random.Generator:
     return np.random.default_rng([TRAIN_NAMESPACE, int(seed), int(lesson), int(purpose)])
 
 
-PAPER_NEAR_CANDIDATES = 6  # as tools.evaluation: "near" = among the civilian's 6 nearest buildings
-PAPER_FAR_QUANTILE = 0.75  # "far" = farther from the civilian than 75 % of the buildings
+PAPER_NEAR_CANDIDATES = 6  # "near": among the 6 buildings closest to the civilian's
+PAPER_FAR_QUANTILE = 0.75  # "far": among the buildings farther from the civilian than 75 % of all
+
+
+def paper_fire_layout(city: City, n_near: int, n_far: int,
+                      rng: np.random.Generator) -> tuple[int, np.ndarray, np.ndarray]:
+    """The seed's test situation (§5.1) on a city, as building indices: (the civilian's building, the fires
+    near it, the fires far from it). The civilian is in an ordinary building away from the map edge (inside
+    the 60 % of them closest to their mean), so its near fires can surround it; "near" and "far" as above."""
+    xy = city.building_xy
+    ordinary = np.flatnonzero(city.building_urn == BUILDING)
+    if ordinary.size < PAPER_NEAR_CANDIDATES + n_far + 2:
+        raise ValueError(f"{city.name}: {ordinary.size} ordinary buildings are too few for a paper scenario")
+    d_centre = np.linalg.norm(xy[ordinary] - xy[ordinary].mean(axis=0), axis=1)
+    civ = int(rng.choice(ordinary[d_centre <= np.quantile(d_centre, 0.6)]))
+    others = ordinary[ordinary != civ]
+    d = np.linalg.norm(xy[others] - xy[civ], axis=1)
+    near_pool = others[np.argsort(d, kind="stable")[:PAPER_NEAR_CANDIDATES]]
+    near = rng.choice(near_pool, size=n_near, replace=False)
+    far = rng.choice(others[d >= np.quantile(d, PAPER_FAR_QUANTILE)], size=n_far, replace=False)
+    return civ, near, far
 
 
 def paper_like_placement(spec: LessonSpec, city: City, rng: np.random.Generator) -> Placement:
     """A civilian in an inner building, 2–3 fires among its nearest buildings and one in the far quarter, all
     lit at step 0 (the seed's test situation, on a training city); the lesson's further civilians anywhere."""
-    xy = city.building_xy
-    ordinary = np.flatnonzero(city.building_urn == BUILDING)
-    d_centre = np.linalg.norm(xy[ordinary] - xy[ordinary].mean(axis=0), axis=1)
-    civ = int(rng.choice(ordinary[d_centre <= np.quantile(d_centre, 0.6)]))
-    others = ordinary[ordinary != civ]
-    d = np.linalg.norm(xy[others] - xy[civ], axis=1)
-    n_near = int(rng.integers(2, 4))
-    near_fires = rng.choice(others[np.argsort(d, kind="stable")[:PAPER_NEAR_CANDIDATES]], size=n_near,
-                            replace=False)
-    far_fire = rng.choice(others[d >= np.quantile(d, PAPER_FAR_QUANTILE)])
-    fires = [int(b) for b in (*near_fires, far_fire)]
+    civ, near_fires, far_fires = paper_fire_layout(city, int(rng.integers(2, 4)), 1, rng)
+    fires = [int(b) for b in (*near_fires, *far_fires)]
     n_civ = int(rng.integers(spec.civilians[0], spec.civilians[1] + 1))
-    safe = others[~np.isin(others, fires)]
+    ordinary = np.flatnonzero(city.building_urn == BUILDING)
+    safe = ordinary[~np.isin(ordinary, [civ, *fires])]
     civilians = [civ] + [int(rng.choice(safe)) for _ in range(max(0, n_civ - 1))]
     starts = rng.choice(len(city.road_ids), size=spec.n_brigades, replace=True)
     return Placement(ignite_at=((0, tuple(fires)),), civilians=tuple(civilians),
