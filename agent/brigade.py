@@ -133,7 +133,8 @@ class Brigade:
         if time < w.config.ignore_until:
             return None
         self._track_motion()
-        action = self._decide(time)
+        # The do-nothing baseline (strategy `rest`): a command every step, and nothing else.
+        action = Rest("rest strategy") if getattr(self.strategy, "rests", False) else self._decide(time)
         self._last_action = action
         self._last_xy = w.xy_of(self.id)
         self.stats.steps += 1

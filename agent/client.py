@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as _dt
+import gc
 import logging
 import signal
 import threading
@@ -63,6 +64,7 @@ class BrigadeResult:
     water_sent: int = 0
     targets: list[int] = field(default_factory=list)
     decision_errors: int = 0
+    late_steps: list[int] = field(default_factory=list)  # steps whose command went out after the think time
     trace: str | None = None
 
     def to_json(self) -> dict:
@@ -87,10 +89,15 @@ class RunSummary:
     def connected(self) -> int:
         return sum(1 for b in self.brigades if b.agent_id is not None)
 
+    @property
+    def late_brigade_steps(self) -> int:
+        return sum(len(b.late_steps) for b in self.brigades)
+
     def to_json(self) -> dict:
         return {
             "connected": self.connected, "refused": self.refused, "reason": self.reason,
             "exit_code": self.exit_code, "steps": self.steps, "extinguish_sent": self.extinguish_sent,
+            "late_brigade_steps": self.late_brigade_steps,
             "reward_sum": self.reward_sum, "seconds": round(self.seconds, 3),
             "brigades": [b.to_json() for b in self.brigades],
         }
@@ -181,6 +188,12 @@ class _Team:
         self.rewarded_times: set[int] = set()
         self.reward_sum = 0.0
         self.times: set[int] = set()
+        self.step_started: dict[int, float] = {}  # step -> when its first KASense reached the team
+
+    def sensed(self, time: int) -> float:
+        """The team's clock for step `time`: when the first of its KASense was read (the kernel's think time
+        runs from about then, PROTOCOL.md §4.3, whichever brigade the event loop serves first)."""
+        return self.step_started.setdefault(time, _time.perf_counter())
 
     def join(self, ok: Any) -> WorldModel:
         if self.world is None:
@@ -220,6 +233,11 @@ class _Recorder:
         self._writer.close()
 
 
+def is_late(answered_ms: float, think_time_ms: int) -> bool:
+    """A command sent this long after the step's first KASense misses the kernel's think window."""
+    return answered_ms > think_time_ms
+
+
 async def _handshake(conn: _Connection, request_id: int, timeout: float) -> Any:
     await conn.send(m.AKConnect(request_id=request_id, version=PROTOCOL_VERSION, name=AGENT_NAME,
                                 requested_entity_types=(int(EntityURN.FIRE_BRIGADE),)))
@@ -241,6 +259,7 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if msg.agent_id != brigade.id:
                 log.warning("brigade %d: KASense for agent %d ignored", brigade.id, msg.agent_id)
                 continue
+            step_started = team.sensed(int(msg.time))
             world.merge_sense(msg)
             result.last_time = t = int(msg.time)
             started = _time.perf_counter()
@@ -251,12 +270,15 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
                 result.decision_errors += 1
                 action = Rest("decision failed") if t >= world.config.ignore_until else None
             spent = _time.perf_counter() - started
-            if spent * 2000.0 > world.config.think_time_ms:
-                log.warning("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t,
-                            spent * 1000.0, world.config.think_time_ms)
             if action is not None:
                 await conn.send(to_message(action, brigade.id, t))
                 team.account(t)
+                answered_ms = (_time.perf_counter() - step_started) * 1000.0
+                if is_late(answered_ms, world.config.think_time_ms):
+                    result.late_steps.append(t)
+                    log.warning("brigade %d: step %d answered %.0f ms after the step's first KASense (think "
+                                "time %d ms; its own decision took %.0f ms)", brigade.id, t, answered_ms,
+                                world.config.think_time_ms, spent * 1000.0)
         elif isinstance(msg, m.Shutdown):
             raise _End("shutdown", f"kernel shutdown after step {result.last_time}")
         else:
@@ -317,9 +339,14 @@ async def run_brigades(
     try:
         refused = await _connect_all(host, port, limit, team, policy, results, tasks, conns, record_path,
                                      connect_timeout, stall_timeout, play, say)
+        # The world is built: keep the collector off it. A full collection over a Sakae world takes tens of
+        # ms, a whole think time; frozen objects are skipped (and still freed when nothing refers to them).
+        gc.collect()
+        gc.freeze()
         if tasks:
             await asyncio.gather(*tasks)
     finally:
+        gc.unfreeze()
         # Cancelled or interrupted (SIGTERM/Ctrl-C raise KeyboardInterrupt anywhere): end every brigade task
         # and close every socket while the loop still runs, so nothing is left pending when it closes.
         await _shut_down(tasks, conns)

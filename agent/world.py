@@ -160,6 +160,8 @@ class AreaGraph:
         self._ids_list = [int(a) for a in ids]
         self.index: dict[int, int] = {a: i for i, a in enumerate(self._ids_list)}
         self.xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        self._xs: list[float] = self.xy[:, 0].tolist()  # plain floats for the searches' inner loops
+        self._ys: list[float] = self.xy[:, 1].tolist()
         index = self.index
         src: list[int] = []
         dst: list[int] = []
@@ -179,8 +181,10 @@ class AreaGraph:
         weights = np.hypot(*(self.xy[d_idx] - self.xy[s_idx]).T).tolist() if src else []
         # Incoming edges: for area v, the (u, w) with a passable edge u -> v (the backward search walks these).
         self._incoming: list[list[tuple[int, float]]] = [[] for _ in rows]
+        self._outgoing: list[list[tuple[int, float]]] = [[] for _ in rows]
         for u, v, w in zip(src, dst, weights, strict=True):
             self._incoming[v].append((u, w))
+            self._outgoing[u].append((v, w))
         ids_list = self._ids_list
         self.neighbour_sets: list[frozenset[int]] = [frozenset(ids_list[j] for j in row) for row in rows]
         self._trees: OrderedDict[tuple[int, ...], tuple[list[float], list[int]]] = OrderedDict()
@@ -251,12 +255,50 @@ class AreaGraph:
         return dist[s], self._walk(nxt, s)
 
     def path(self, source: int, target: int) -> list[int] | None:
-        """Area ids from `source` to `target` inclusive, shortest by centre distance; None if unreachable."""
+        """Area ids from `source` to `target` inclusive, shortest by centre distance; None if unreachable.
+
+        From a cached tree when there is one; otherwise an A* search (nothing cached): one-off targets such
+        as a search's building would each cost a whole tree on a large map.
+        """
         t = self.index.get(int(target))
         if t is None:
             return None
-        route = self._route(source, (t,))
-        return None if route is None else route[1]
+        if (t,) in self._trees:
+            route = self._route(source, (t,))
+            return None if route is None else route[1]
+        s = self.index.get(int(source))
+        return None if s is None else self._a_star(s, t)
+
+    def _a_star(self, s: int, t: int) -> list[int] | None:
+        """A* from `s` to `t`; the straight-line distance to `t` never overestimates (weights are centre
+        distances), so the path found is a shortest one."""
+        xy = self.xy
+        tx, ty = float(xy[t, 0]), float(xy[t, 1])
+        xs, ys = self._xs, self._ys
+        hypot = math.hypot
+        dist: dict[int, float] = {s: 0.0}
+        prev: dict[int, int] = {}
+        heap: list[tuple[float, float, int]] = [(hypot(xs[s] - tx, ys[s] - ty), 0.0, s)]
+        outgoing = self._outgoing
+        done: set[int] = set()
+        while heap:
+            _, d, v = heapq.heappop(heap)
+            if v in done:
+                continue
+            if v == t:
+                path = [v]
+                while path[-1] != s:
+                    path.append(prev[path[-1]])
+                ids = self._ids_list
+                return [ids[j] for j in reversed(path)]
+            done.add(v)
+            for u, w in outgoing[v]:
+                nd = d + w
+                if nd < dist.get(u, math.inf):
+                    dist[u] = nd
+                    prev[u] = v
+                    heapq.heappush(heap, (nd + hypot(xs[u] - tx, ys[u] - ty), nd, u))
+        return None
 
     def distance(self, source: int, target: int) -> float:
         s, t = self.index.get(int(source)), self.index.get(int(target))
@@ -266,14 +308,46 @@ class AreaGraph:
 
     def nearest(self, source: int, targets: Iterable[int],
                 cache: bool = True) -> tuple[int, float, list[int]] | None:
-        """The reachable target area nearest to `source` by path: (its id, the distance, the path)."""
+        """The reachable target area nearest to `source` by path: (its id, the distance, the path).
+
+        With ``cache=False`` (a one-off target set) and no cached tree for it, the search runs forward from
+        `source` and stops at the first target it settles: far cheaper than a whole tree on a large map.
+        """
         idx = [self.index[t] for t in (int(x) for x in targets) if t in self.index]
         if not idx:
             return None
+        if not cache and tuple(sorted(set(idx))) not in self._trees:
+            s = self.index.get(int(source))
+            return None if s is None else self._nearest_forward(s, idx)
         route = self._route(source, idx, cache)
         if route is None:
             return None
         return route[1][-1], route[0], route[1]
+
+    def _nearest_forward(self, s: int, targets: list[int]) -> tuple[int, float, list[int]] | None:
+        """Dijkstra from `s` over outgoing edges until the first target is settled (ties: lowest index)."""
+        wanted = set(targets)
+        dist: dict[int, float] = {s: 0.0}
+        prev: dict[int, int] = {}
+        heap: list[tuple[float, int]] = [(0.0, s)]
+        outgoing = self._outgoing
+        while heap:
+            d, v = heapq.heappop(heap)
+            if d > dist[v]:
+                continue
+            if v in wanted:
+                path = [v]
+                while path[-1] != s:
+                    path.append(prev[path[-1]])
+                ids = self._ids_list
+                return ids[v], d, [ids[j] for j in reversed(path)]
+            for u, w in outgoing[v]:
+                nd = d + w
+                if nd < dist.get(u, math.inf):
+                    dist[u] = nd
+                    prev[u] = v
+                    heapq.heappush(heap, (nd, u))
+        return None
 
     def areas_within(self, point: tuple[float, float], radius: float) -> np.ndarray:
         """Indices of the areas whose centre lies within `radius` mm of `point` (cached per query)."""
@@ -313,6 +387,8 @@ class WorldModel:
             if allowed is None:
                 continue  # unknown entity type
             self.entities[eid] = EntityState(urn, {p: v for p, d, v in props if d and p in allowed})
+        # Kept as entities come and go: scanning every entity for civilians each step costs ms on Sakae.
+        self._civilians: set[int] = {i for i, e in self.entities.items() if e.urn == _CIVILIAN}
         self._build_static()
         self._civ_dirty = True
         self._civ_cache: tuple[np.ndarray, ...] | None = None
@@ -415,6 +491,8 @@ class WorldModel:
                 return  # unknown entity type: skipped
             e = EntityState(urn)
             self.entities[eid] = e
+            if urn == _CIVILIAN:
+                self._civilians.add(eid)
         allowed = _ALLOWED[e.urn]
         store = e.props
         edges_changed = False
@@ -459,6 +537,7 @@ class WorldModel:
             return
         if e.urn == _CIVILIAN:
             self._civ_dirty = True
+            self._civilians.discard(int(eid))
         elif e.urn in _BUILDING_CODES and int(eid) in self._bindex:
             # A deleted building is unknown from now on (buildings are never deleted in practice).
             i = self._bindex[int(eid)]
@@ -548,7 +627,7 @@ class WorldModel:
         return 0 if w is None else int(w)
 
     def civilian_ids(self) -> list[int]:
-        return sorted(i for i, e in self.entities.items() if e.urn == _CIVILIAN)
+        return sorted(self._civilians)
 
     def civilians(self) -> list[HumanInfo]:
         return [h for h in (self.human(i) for i in self.civilian_ids()) if h is not None]

@@ -34,3 +34,9 @@ def traces_dir(shared: Path) -> Path:
 @pytest.fixture(scope="session")
 def maps_dir(shared: Path) -> Path:
     return shared / "maps"
+
+
+@pytest.fixture(autouse=True)
+def _own_startup_file(tmp_path, monkeypatch):
+    """Measured kernel start-ups (tools.kernel.startup) go to a file of the test, never the user's."""
+    monkeypatch.setenv("FIREBRIGADE_STARTUP_FILE", str(tmp_path / "kernel-startup.json"))

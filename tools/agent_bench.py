@@ -267,3 +267,135 @@ def synthesise_connect_ok(map_dir: Path, scenario: Path | None = None, *, seed: 
     config = Config({k: cfg[k] for k in AGENT_CONFIG_KEYS if k in cfg})
     ok = KAConnectOK(request_id=1, agent_id=me, entities=tuple(entities[i] for i in order), config=config)
     return encode_message(ok)
+
+
+# ------------------------------------------------------------------------------------------- a team on Sakae
+
+
+@dataclass
+class TeamStepTiming:
+    """Per team step (every brigade's KASense of one step: decode, merge, decide, encode), one process."""
+
+    trace: str
+    brigades: int
+    steps: int
+    p50_ms: float  # CPU time of this thread
+    p95_ms: float
+    p99_ms: float
+    max_ms: float
+    bare_p99_ms: float  # the same step's bare protobuf parses, summed
+    wall_p99_ms: float
+
+    @property
+    def ratio_p99(self) -> float:
+        return self.p99_ms / self.bare_p99_ms if self.bare_p99_ms > 0 else float("inf")
+
+    def to_json(self) -> dict:
+        return {"trace": self.trace, "brigades": self.brigades, "steps": self.steps, "p50_ms": self.p50_ms,
+                "p95_ms": self.p95_ms, "p99_ms": self.p99_ms, "max_ms": self.max_ms,
+                "bare_parse_p99_ms": self.bare_p99_ms, "ratio_p99": self.ratio_p99, "wall_p99_ms": self.wall_p99_ms}
+
+
+def team_traces(folder: Path) -> list[Path]:
+    """A team's rcrs-trace/1 files (``firebrigade-N.jsonl.gz`` as `connect --record` names them), in N order."""
+    def number(p: Path) -> int:
+        stem = p.name.split(".")[0]
+        return int(stem.rsplit("-", 1)[1]) if stem.rsplit("-", 1)[-1].isdigit() else 0
+    return sorted(folder.glob("*firebrigade-*.jsonl.gz"), key=number)
+
+
+def _team_payloads(folder: Path) -> list[tuple[bytes, dict[int, bytes]]]:
+    """(KAConnectOK payload, {step: KASense payload}) per connection that got an entity, in connect order."""
+    out = []
+    for path in team_traces(folder):
+        ok, senses = None, {}
+        for f in read_trace(path).frames:
+            if f.dir != "to_agent":
+                continue
+            msg = decode_message(f.payload)
+            if isinstance(msg, KAConnectOK) and ok is None:
+                ok = f.payload
+            elif isinstance(msg, KASense):
+                senses[int(msg.time)] = f.payload
+        if ok is not None:
+            out.append((ok, senses))
+    return out
+
+
+def time_team_steps(folder: Path, make_policy: Callable[[], object]) -> TeamStepTiming | None:
+    """Replay a recorded team (one shared world, as `agent.client` plays it) and time each team step.
+
+    The world and the brigades are built first and the collector is told to leave them alone
+    (`gc.freeze`), as the client does once its brigades are connected; then every step merges and decides
+    for each brigade in connect order.
+    """
+    team_data = _team_payloads(folder)
+    if not team_data:
+        return None
+    oks = [decode_message(ok) for ok, _ in team_data]
+    world = WorldModel.from_connect_ok(oks[0])
+    for ok in oks[1:]:
+        world.add_agent(ok)
+    team = [int(ok.agent_id) for ok in oks]
+    policy = make_policy()
+    brigades = [Brigade(ok.agent_id, world, policy, team) for ok in oks]
+    steps = sorted(set().union(*(s.keys() for _, s in team_data)))
+    parse = schema.MessageProto.FromString
+    cpu, wall, bare = [], [], []
+    gc.collect()
+    gc.freeze()
+    try:
+        for t in steps:
+            parse_s = 0.0
+            for _, senses in team_data:
+                payload = senses.get(t)
+                if payload is not None:
+                    p0 = time.thread_time()
+                    parse(payload)
+                    parse_s += time.thread_time() - p0
+            c0, w0 = time.thread_time(), time.perf_counter()
+            for brigade, (_, senses) in zip(brigades, team_data, strict=True):
+                payload = senses.get(t)
+                if payload is None:
+                    continue
+                sense = decode_message(payload)
+                world.merge_sense(sense)
+                action = brigade.decide(sense.time)
+                if action is not None:
+                    encode_message(to_message(action, brigade.id, sense.time))
+            cpu.append(time.thread_time() - c0)
+            wall.append(time.perf_counter() - w0)
+            bare.append(parse_s)
+    finally:
+        gc.unfreeze()
+    c = np.asarray(cpu) * 1000.0
+    return TeamStepTiming(folder.name, len(brigades), len(steps), float(np.percentile(c, 50)),
+                          float(np.percentile(c, 95)), float(np.percentile(c, 99)), float(c.max()),
+                          float(np.percentile(np.asarray(bare) * 1000.0, 99)),
+                          float(np.percentile(np.asarray(wall) * 1000.0, 99)))
+
+
+def trim_team_traces(src: Path, dst: Path) -> list[Path]:
+    """Keep of a recorded team what `time_team_steps` reads: the first connection's KAConnectOK whole, the
+    others' with only their humans (the map is the same), and every KASense. To ship a recording small."""
+    from protocol.trace import TraceWriter
+
+    dst.mkdir(parents=True, exist_ok=True)
+    written = []
+    for k, (ok_payload, senses) in enumerate(_team_payloads(src), 1):
+        ok = decode_message(ok_payload)
+        if k > 1:
+            ok = KAConnectOK(request_id=ok.request_id, agent_id=ok.agent_id,
+                             entities=tuple(e for e in ok.entities if e.urn in _HUMANS), config=ok.config)
+            ok_payload = encode_message(ok)
+        path = dst / f"sakae-firebrigade-{k}.jsonl.gz"
+        with TraceWriter(path, map=src.name, client="firebrigade.agent (python), trimmed by trim_team_traces",
+                         kernel="rcrs-server", recorded="see the folder's README", flush_every=1000) as w:
+            w.write_frame("to_agent", len(ok_payload).to_bytes(4, "big") + ok_payload, 0.0)
+            for t in sorted(senses):
+                w.write_frame("to_agent", len(senses[t]).to_bytes(4, "big") + senses[t], float(t))
+        written.append(path)
+    return written
+
+
+_HUMANS = frozenset((E.FIRE_BRIGADE, E.POLICE_FORCE, E.AMBULANCE_TEAM, E.CIVILIAN))

@@ -37,6 +37,26 @@ def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.
         raise UsageError(str(exc)) from None
 
 
+def missed_percent(text: str) -> float:
+    """argparse type of `--max-missed`: a percentage of brigade-steps in [0, 100], returned as a fraction."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 100.0:
+        raise argparse.ArgumentTypeError(f"expected a percentage in [0, 100], got {text!r}")
+    return value / 100.0
+
+
+def add_max_missed_argument(p: argparse.ArgumentParser) -> None:
+    """`--max-missed PCT` of the live commands (finetune, evaluate --live): one wording, one default."""
+    from tools.finetune import MAX_MISSED_FRACTION
+
+    p.add_argument("--max-missed", type=missed_percent, default=MAX_MISSED_FRACTION, metavar="PCT",
+                   help="fail (and retry) a run whose brigades missed the think time in more than PCT %% of "
+                        f"brigade-steps, by the kernel's count (default {100 * MAX_MISSED_FRACTION:g})")
+
+
 def brigade_count(text: str) -> int | str:
     """argparse type of every `--brigades` option: a positive count, or 'all' (every free slot)."""
     if text == "all":

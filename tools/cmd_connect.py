@@ -19,7 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--brigades", type=brigade_count, default="all",
                    help="how many fire brigades to connect, or 'all' for every free slot (default all)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me",
-                   help="fixed target strategy when no --qtable is given (default extinguish_nearest_to_me)")
+                   help="fixed target strategy when no --qtable is given (default extinguish_nearest_to_me); "
+                        "'rest': brigades that connect and rest every step (the do-nothing baseline)")
     p.add_argument("--qtable", type=Path, help="drive the brigades with this Q-table (greedy unless --learn)")
     p.add_argument("--learn", action="store_true",
                    help="SARSA-update the --qtable during the run and save it (atomically) at the end")
@@ -32,14 +33,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _policy(args: argparse.Namespace):  # noqa: ANN202 - a strategy or a QPolicy
-    from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+    from agent.decision.strategies import LIVE_STRATEGY_NAMES, make_strategy
 
     rng = np.random.default_rng(args.seed)
     if args.qtable is None:
         if args.learn:
             raise UsageError("--learn needs --qtable FILE (the table to update)")
-        if args.strategy not in STRATEGY_NAMES:
-            raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(STRATEGY_NAMES)}")
+        if args.strategy not in LIVE_STRATEGY_NAMES:
+            raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}")
         return make_strategy(args.strategy, rng=rng), None
     from agent.decision.policy import QPolicy
     from agent.decision.sarsa import Sarsa
@@ -68,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"{summary.reason}")
         print(f"brigades {summary.connected}, steps {summary.steps}, extinguish commands "
-              f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, {summary.seconds:.1f} s")
+              f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, {summary.seconds:.1f} s, "
+              f"late brigade-steps {summary.late_brigade_steps}")
         if saved:
             print(f"Q-table saved to {saved}")
     return summary.exit_code

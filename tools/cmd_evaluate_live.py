@@ -12,7 +12,7 @@ from pathlib import Path
 
 from agent.atomic import atomic_write
 from tools import live_eval as le
-from tools.cli import UsageError, brigade_count
+from tools.cli import UsageError, add_max_missed_argument, brigade_count
 from tools.finetune import Progress
 
 HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
@@ -29,8 +29,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a table to play greedily, e.g. finetuned=ft.npz (repeatable)")
     p.add_argument("--strategies", default="all",
                    help="fixed strategies: 'all' (default), 'none', or a comma list of "
-                        + ", ".join(le.STRATEGY_NAMES))
+                        + ", ".join(le.LIVE_STRATEGY_NAMES) + " (rest: the do-nothing baseline)")
     p.add_argument("--seeds", type=int, default=3, help="runs per (map, contender): seeds 1..N (default 3)")
+    p.add_argument("--repeats", type=int, default=1, metavar="R",
+                   help="play each (map, seed, contender) R times: the within-seed spread is reported beside the "
+                        "between-seed one, and intervals use each seed's repeat mean (default 1)")
     p.add_argument("--brigades", type=brigade_count, default="all", help="fire brigades to connect, or 'all' (default)")
     p.add_argument("--think-time", type=int, dest="think_time_ms", metavar="MS",
                    help="kernel think time per step in ms (default: the profile's)")
@@ -46,6 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--netns", action="store_true",
                    help="run kernels and brigades in a loopback-only network namespace (Linux)")
     p.add_argument("--stall-timeout", type=float, default=60.0, help="seconds of kernel silence = failed run")
+    add_max_missed_argument(p)
 
 
 def _terminate_as_interrupt(signum, frame) -> None:  # noqa: ARG001
@@ -60,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--rcrs-home {rcrs_home}: no such directory")
     if args.seeds <= 0:
         raise UsageError(f"--seeds must be positive, got {args.seeds}")
+    if args.repeats <= 0:
+        raise UsageError(f"--repeats must be positive, got {args.repeats}")
     if args.resume and args.runs is None:
         raise UsageError("--resume needs --runs FILE (the runs recorded so far)")
     maps = args.maps or ["test"]
@@ -80,15 +86,16 @@ def run(args: argparse.Namespace) -> int:
     run_root = args.run_dir.resolve() if args.run_dir else Path(tempfile.mkdtemp(prefix="firebrigade-live-"))
     play = le.LivePlay(rcrs_home=rcrs_home, run_root=run_root, brigades=brigades,
                        think_time_ms=args.think_time_ms, timesteps=args.timesteps,
-                       stall_timeout=args.stall_timeout, netns=args.netns)
+                       stall_timeout=args.stall_timeout, netns=args.netns, max_missed_fraction=args.max_missed)
     seeds = list(range(1, args.seeds + 1))
-    total = len(cases) * len(contenders) * len(seeds)
-    print(f"evaluate-live: {len(cases)} scenario(s) × {len(contenders)} contender(s) × {len(seeds)} seed(s) "
+    total = len(cases) * len(contenders) * len(seeds) * args.repeats
+    again = f" × {args.repeats} repeats" if args.repeats > 1 else ""
+    print(f"evaluate-live: {len(cases)} scenario(s) × {len(contenders)} contender(s) × {len(seeds)} seed(s){again} "
           f"= {total} kernel runs; kernel logs in {run_root}", file=sys.stderr)
     previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         runs = le.run_live_evaluation(cases, contenders, seeds, play, runs_file=args.runs, resume=args.resume,
-                                      progress=Progress(total))
+                                      progress=Progress(total), repeats=args.repeats)
     except le.LiveEvalError as exc:
         print(f"firebrigade evaluate-live: {exc}", file=sys.stderr)
         return 1

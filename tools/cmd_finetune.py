@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from tools import finetune as ft
-from tools.cli import UsageError, brigade_count
+from tools.cli import UsageError, add_max_missed_argument, brigade_count
 from tools.plots import PlotUnavailable
 from tools.training import Hyperparameters
 
@@ -49,6 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--netns", action="store_true",
                    help="run kernel and brigades in a loopback-only network namespace (Linux; the kernel "
                         "otherwise listens on every interface)")
+    add_max_missed_argument(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
 
 
@@ -109,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         stall_timeout=args.stall_timeout,
         kernel_seed_base=ft.finetune_kernel_seed_base(recorded.seed),
         netns=args.netns,
+        max_missed_fraction=args.max_missed,
     )
     request = ft.FinetuneRequest(out=out, episodes=args.episodes, settings=settings, csv_path=args.csv,
                                  resume=args.resume, epsilon=None if args.resume else epsilon)

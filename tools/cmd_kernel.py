@@ -117,6 +117,10 @@ def _run_kernel(args: argparse.Namespace) -> int:
             f"{fmt(result.civilian_health)}) x building term {fmt(result.building_term)} (B = {fmt(result.building_damage)})")
         say(f"buildings at the end: {result.buildings_burning} burning, {result.buildings_extinguished} put out, "
             f"{result.buildings_burnt_out} burnt out")
+        if result.brigade_steps is not None:
+            say(f"missed brigade-steps (no command reached the kernel in its think time): "
+                f"{result.missed_brigade_steps} of {result.brigade_steps} ({100 * (result.missed_fraction or 0):.2f} %)"
+                + "".join(f"; brigade {b}: {len(v)}" for b, v in result.missed_by_brigade.items() if v))
         say(f"logs: {Path(result.kernel_log).parent}")
     return 0
 

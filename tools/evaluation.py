@@ -106,6 +106,39 @@ def bootstrap_ci95(samples: Sequence[float], rng: np.random.Generator, resamples
     return float(lo), float(hi)
 
 
+@dataclass(frozen=True)
+class SeedSpread:
+    """How much results vary with the same seed (repeats) beside how much they vary across seeds.
+
+    `within_sd`: pooled standard deviation of the repeats of one seed (sqrt of the mean per-seed variance,
+    seeds with at least two repeats); `between_sd`: standard deviation of the per-seed repeat means. A
+    within-seed spread near the between-seed one means a single run per seed says little.
+    """
+
+    within_sd: float | None
+    between_sd: float | None
+    seeds: int
+    runs: int
+
+    def to_json(self) -> dict:
+        return {"within_seed_sd": self.within_sd, "between_seed_sd": self.between_sd, "seeds": self.seeds,
+                "runs": self.runs}
+
+
+def seed_means(by_seed: dict[int, Sequence[float]]) -> dict[int, float]:
+    """The mean of each seed's repeats: the unit of every interval and paired difference across seeds."""
+    return {k: float(np.mean(v)) for k, v in by_seed.items() if len(v)}
+
+
+def seed_spread(by_seed: dict[int, Sequence[float]]) -> SeedSpread:
+    """Within-seed beside between-seed spread of repeated runs (see `SeedSpread`)."""
+    repeated = [np.asarray(v, dtype=np.float64) for v in by_seed.values() if len(v) >= 2]
+    within = float(np.sqrt(np.mean([x.var(ddof=1) for x in repeated]))) if repeated else None
+    means = list(seed_means(by_seed).values())
+    between = float(np.std(means, ddof=1)) if len(means) >= 2 else None
+    return SeedSpread(within, between, len(means), sum(len(v) for v in by_seed.values()))
+
+
 def paired_difference(a: Sequence[float], b: Sequence[float]) -> Summary:
     """Mean of a − b over paired seeds with its 95% t-interval."""
     x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)

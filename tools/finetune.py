@@ -59,6 +59,9 @@ log = logging.getLogger(__name__)
 STATE_FORMAT = "firebrigade-finetune-state"
 STATE_VERSION = 1
 FINETUNE_KERNEL_SEEDS = 100_000  # fine-tuning episodes never replay an evaluation seed (1..N)
+#: An episode whose brigades missed the think time in more than this share of brigade-steps (kernel's count)
+#: is not a valid episode: it fails (and is retried) instead of being learnt from or counted.
+MAX_MISSED_FRACTION = 0.01
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -76,6 +79,15 @@ class EpisodeOutcome:
     reward_sum: float
     extinguish_commands: int
     brigades: int
+    # The kernel's count (KernelResult): brigade-steps, those with no command in time, and per brigade id.
+    brigade_steps: int = 0
+    missed_brigade_steps: int = 0
+    missed_by_brigade: dict[str, int] = field(default_factory=dict)
+
+
+def missed_text(by_brigade: dict[str, int]) -> str:
+    """Per-brigade missed steps as one CSV cell: ``id:n`` pairs joined by spaces (brigades with none too)."""
+    return " ".join(f"{b}:{n}" for b, n in sorted(by_brigade.items(), key=lambda kv: int(kv[0])))
 
 
 @dataclass(frozen=True)
@@ -93,6 +105,9 @@ class EpisodeRow:
     extinguish_commands: int
     brigades: int
     attempts: int  # 1, or 2 when the first try failed
+    brigade_steps: int = 0  # the kernel's count of brigade-steps, and those whose command missed the think time
+    missed_brigade_steps: int = 0
+    missed_by_brigade: str = ""  # `missed_text`: "id:n id:n ..."
 
     def to_json(self) -> dict:
         """JSON has no NaN: a term the kernel could not give is stored as null."""
@@ -101,7 +116,9 @@ class EpisodeRow:
     @staticmethod
     def from_json(data: dict) -> EpisodeRow:
         kinds = {f.name: f.type for f in fields(EpisodeRow)}
-        return EpisodeRow(**{k: (int(data[k]) if kinds[k] == "int"
+        missing = {"brigade_steps": 0, "missed_brigade_steps": 0, "missed_by_brigade": ""}  # older state files
+        data = {**missing, **data}
+        return EpisodeRow(**{k: (int(data[k]) if kinds[k] == "int" else str(data[k]) if kinds[k] == "str"
                                  else float("nan") if data[k] is None else float(data[k])) for k in kinds})
 
 
@@ -112,7 +129,7 @@ def _csv_values(row: EpisodeRow) -> list[str]:
     out = []
     for name in CSV_FIELDS:
         v = getattr(row, name)
-        out.append(str(v) if isinstance(v, int) else f"{v:.6g}")
+        out.append(str(v) if isinstance(v, (int, str)) else f"{v:.6g}")
     return out
 
 
@@ -507,7 +524,9 @@ def run_finetune(req: FinetuneRequest, play: PlayEpisode, *, progress: Progress 
             episode=episode, score=outcome.score, building_term=outcome.building_term,
             civilian_term=outcome.civilian_term, reward_sum=outcome.reward_sum, epsilon=state.epsilon,
             steps=outcome.steps, wall_s=wall, extinguish_commands=outcome.extinguish_commands,
-            brigades=outcome.brigades, attempts=attempt,
+            brigades=outcome.brigades, attempts=attempt, brigade_steps=outcome.brigade_steps,
+            missed_brigade_steps=outcome.missed_brigade_steps,
+            missed_by_brigade=missed_text(outcome.missed_by_brigade),
         )
         # ε of the next episode from the table's schedule, whether or not the world called end_episode
         # (which decays the learner's ε too): one decay per committed episode, never one per attempt.
@@ -618,6 +637,7 @@ class LiveEpisode:
     # meets different fire randomness, and a retry meets the same.
     kernel_seed_base: int | None = None
     failures: tuple[type[BaseException], ...] = ()
+    max_missed_fraction: float = MAX_MISSED_FRACTION
 
     def __post_init__(self) -> None:
         failures: list[type[BaseException]] = [OSError, TimeoutError, EOFError]
@@ -657,7 +677,7 @@ class LiveEpisode:
                     result = None  # the brigades failed: no point following the kernel to its end
         except self.failures as exc:
             raise EpisodeFailed(f"{type(exc).__name__}: {_first_line(exc)}") from exc
-        return outcome_of(summary, result)
+        return outcome_of(summary, result, max_missed_fraction=self.max_missed_fraction)
 
 
 def _first_line(exc: BaseException) -> str:
@@ -679,10 +699,13 @@ def finetune_kernel_seed_base(seed: int) -> int:
     return FINETUNE_KERNEL_SEEDS + 1000 * int(seed)
 
 
-def outcome_of(summary: object, result: object | None) -> EpisodeOutcome:
-    """Check that a run really happened and collect its figures; `EpisodeFailed` otherwise.
+def outcome_of(summary: object, result: object | None, *,
+               max_missed_fraction: float = MAX_MISSED_FRACTION) -> EpisodeOutcome:
+    """Check that a run really happened, validly, and collect its figures; `EpisodeFailed` otherwise.
 
-    `summary` is the brigades' `agent.client.RunSummary`, `result` the kernel's `KernelResult`.
+    `summary` is the brigades' `agent.client.RunSummary`, `result` the kernel's `KernelResult`. A run whose
+    brigades missed the think time in more than `max_missed_fraction` of brigade-steps (the kernel's count)
+    is not valid: its score says how the agent fares when it is too slow, not what it decides.
     """
     if summary.connected <= 0:
         raise EpisodeFailed(summary.reason)
@@ -691,6 +714,12 @@ def outcome_of(summary: object, result: object | None) -> EpisodeOutcome:
     score = None if result is None else result.score
     if score is None or not np.isfinite(float(score)):
         raise EpisodeFailed("the kernel reported no final score")
+    brigade_steps = int(getattr(result, "brigade_steps", None) or 0)
+    missed = int(getattr(result, "missed_brigade_steps", None) or 0)
+    by_brigade = {str(b): len(v) for b, v in (getattr(result, "missed_by_brigade", None) or {}).items()}
+    if brigade_steps and missed > max_missed_fraction * brigade_steps:
+        raise EpisodeFailed(f"{missed} of {brigade_steps} brigade-steps ({100 * missed / brigade_steps:.1f} %) had "
+                            f"no command reach the kernel in its think time (limit {100 * max_missed_fraction:g} %)")
     return EpisodeOutcome(
         score=float(score),
         building_term=_number(result.building_term),
@@ -699,6 +728,9 @@ def outcome_of(summary: object, result: object | None) -> EpisodeOutcome:
         reward_sum=float(summary.reward_sum),
         extinguish_commands=int(summary.extinguish_sent),
         brigades=int(summary.connected),
+        brigade_steps=brigade_steps,
+        missed_brigade_steps=missed,
+        missed_by_brigade=by_brigade,
     )
 
 

@@ -1,10 +1,14 @@
 """Live evaluation (seed §5.2, Table 2): tables and fixed strategies on the real kernel, same scenarios and seeds.
 
 Every contender — a Q-table played greedily (the fine-tuned one, the pretrained one) or a fixed strategy
-(`agent.decision.strategies`, the ADF-style heuristic included) — plays every scenario once per seed, each
-run on a fresh fire-era kernel. The seed sets the kernel's ``random.seed`` when the launcher can pass it and
-seeds the agent's Generator (only the ``random`` strategy draws from it), so run k of every contender meets
-the same kernel randomness.
+(`agent.decision.strategies`, the ADF-style heuristic and the do-nothing ``rest`` included) — plays every
+scenario once per seed (``repeats`` times with `--repeats`), each run on a fresh fire-era kernel. The seed
+sets the kernel's ``random.seed`` when the launcher can pass it and seeds the agent's Generator (only the
+``random`` strategy draws from it), so run k of every contender meets the same kernel randomness.
+
+The same command with the same seed still differs from run to run (the kernel's thread timing). Repeats
+measure that: the summary gives the within-seed spread beside the between-seed spread, and intervals and
+paired differences are taken over the per-seed means of the repeats (the seed is the unit).
 
 Each finished run is appended to a JSONL file at once, so an interrupted evaluation resumes where it stopped
 (`resume=True` skips the runs already recorded). The summary has the shape of the offline evaluation:
@@ -28,9 +32,9 @@ import numpy as np
 from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
-from agent.decision.strategies import STRATEGY_NAMES, make_strategy
-from tools.evaluation import mean_ci95, paired_difference
-from tools.finetune import EpisodeFailed, EpisodeOutcome, Progress
+from agent.decision.strategies import LIVE_STRATEGY_NAMES, make_strategy
+from tools.evaluation import mean_ci95, paired_difference, seed_means, seed_spread
+from tools.finetune import MAX_MISSED_FRACTION, EpisodeFailed, EpisodeOutcome, Progress
 
 log = logging.getLogger(__name__)
 
@@ -70,10 +74,10 @@ def parse_contenders(tables: Sequence[str], strategies: str) -> list[Contender]:
         if not name or not path:
             raise LiveEvalError(f"--qtable {spec!r}: expected NAME=FILE or FILE")
         out.append(Contender(name=name, qtable=str(Path(path).resolve())))
-    names = list(STRATEGY_NAMES) if strategies == "all" else [s for s in strategies.split(",") if s]
+    names = list(LIVE_STRATEGY_NAMES) if strategies == "all" else [s for s in strategies.split(",") if s]
     for name in names:
-        if name not in STRATEGY_NAMES:
-            raise LiveEvalError(f"unknown strategy {name!r}; known: {', '.join(STRATEGY_NAMES)}, or 'all'")
+        if name not in LIVE_STRATEGY_NAMES:
+            raise LiveEvalError(f"unknown strategy {name!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}, or 'all'")
         out.append(Contender(name=name))
     seen: set[str] = set()
     for c in out:
@@ -110,14 +114,17 @@ class LiveRun:
     extinguish_commands: int
     brigades: int
     wall_s: float
+    repeat: int = 1  # 1..R: the same (scenario, strategy, seed) played again
+    brigade_steps: int = 0  # the kernel's count, and those with no command within the think time
+    missed_brigade_steps: int = 0
 
     @property
-    def key(self) -> tuple[str, str, int]:
-        return (self.scenario, self.strategy, self.seed)
+    def key(self) -> tuple[str, str, int, int]:
+        return (self.scenario, self.strategy, self.seed, self.repeat)
 
 
-#: Plays one run: (scenario, policy, seed, attempt) -> outcome; raises `EpisodeFailed`.
-PlayRun = Callable[[LiveScenario, Any, int, int], EpisodeOutcome]
+#: Plays one run: (scenario, policy, seed, attempt, repeat=r) -> outcome; raises `EpisodeFailed`.
+PlayRun = Callable[..., EpisodeOutcome]
 
 
 def read_runs(path: Path) -> list[LiveRun]:
@@ -157,10 +164,14 @@ def run_live_evaluation(
     resume: bool = False,
     progress: Progress | None = None,
     clock: Callable[[], float] = time.monotonic,
+    repeats: int = 1,
 ) -> list[LiveRun]:
-    """Every (scenario, seed, contender) once — seed-major, so a partial result covers all contenders."""
+    """Every (scenario, seed, contender) `repeats` times — seed-major, then repeat, so a partial result
+    covers all contenders."""
+    if repeats < 1:
+        raise LiveEvalError(f"repeats must be >= 1, got {repeats}")
     tables = load_tables(contenders)
-    done: dict[tuple[str, str, int], LiveRun] = {}
+    done: dict[tuple[str, str, int, int], LiveRun] = {}
     if runs_file is not None:
         if resume:
             kept = read_runs(runs_file)
@@ -169,11 +180,11 @@ def run_live_evaluation(
             atomic_write(runs_file, "".join(json.dumps(asdict(r)) + "\n" for r in kept))
         elif runs_file.exists() and runs_file.stat().st_size:
             raise LiveEvalError(f"{runs_file} exists; pass --resume to continue it or choose another file")
-    plan = [(sc, seed, c) for sc in scenarios for seed in seeds for c in contenders]
+    plan = [(sc, seed, r, c) for sc in scenarios for seed in seeds for r in range(1, repeats + 1) for c in contenders]
     total = len(plan)
     runs: list[LiveRun] = []
-    for k, (sc, seed, c) in enumerate(plan, 1):
-        key = (sc.name, c.name, int(seed))
+    for k, (sc, seed, r, c) in enumerate(plan, 1):
+        key = (sc.name, c.name, int(seed), r)
         if key in done:
             runs.append(done[key])
             continue
@@ -183,29 +194,42 @@ def run_live_evaluation(
         for attempt in (1, 2):
             policy = c.policy(np.random.default_rng(seed), tables)
             try:
-                outcome = play(sc, policy, int(seed), attempt)
+                outcome = play(sc, policy, int(seed), attempt, repeat=r)
                 break
             except EpisodeFailed as exc:
                 errors.append(str(exc))
                 if progress is not None:
-                    progress.note(f"run {k}/{total} {sc.name}/{c.name}/seed {seed} attempt {attempt} failed: {exc}")
+                    progress.note(f"run {k}/{total} {sc.name}/{c.name}/seed {seed}{_rep(r, repeats)} attempt "
+                                  f"{attempt} failed: {exc}")
         if outcome is None:
-            raise LiveEvalError(f"{sc.name}/{c.name}/seed {seed} failed twice: {'; '.join(errors)} "
-                                "(finished runs are kept; rerun with --resume)")
+            raise LiveEvalError(f"{sc.name}/{c.name}/seed {seed}{_rep(r, repeats)} failed twice: "
+                                f"{'; '.join(errors)} (finished runs are kept; rerun with --resume)")
         run = LiveRun(scenario=sc.name, strategy=c.name, seed=int(seed), score=outcome.score,
                       building_term=outcome.building_term, civilian_term=outcome.civilian_term,
                       steps=outcome.steps, extinguish_commands=outcome.extinguish_commands,
-                      brigades=outcome.brigades, wall_s=clock() - t0)
+                      brigades=outcome.brigades, wall_s=clock() - t0, repeat=r,
+                      brigade_steps=outcome.brigade_steps, missed_brigade_steps=outcome.missed_brigade_steps)
         if runs_file is not None:
             _append_run(runs_file, run)
         runs.append(run)
         if progress is not None:
             remaining = total - k
             eta = progress.eta([r.wall_s for r in runs if r.key not in done], remaining)  # resumed runs took no time
-            progress.note(f"run {k:>3}/{total} {progress.bar(k)} {sc.name:<16} {c.name:<22} seed {seed:<3} "
-                          f"score {run.score:7.3f} (buildings {run.building_term:.3f})  {run.wall_s:5.1f} s  "
-                          f"ETA {eta}")
+            progress.note(f"run {k:>3}/{total} {progress.bar(k)} {sc.name:<16} {c.name:<22} seed {seed:<3}"
+                          f"{_rep(r, repeats)} score {run.score:7.3f} (buildings {run.building_term:.3f})  "
+                          f"missed {run.missed_brigade_steps}/{run.brigade_steps}  {run.wall_s:5.1f} s  ETA {eta}")
     return runs
+
+
+def _rep(r: int, repeats: int) -> str:
+    return f" repeat {r}/{repeats}" if repeats > 1 else ""
+
+
+def _by_seed(runs: Sequence[LiveRun], attr: str) -> dict[int, list[float]]:
+    out: dict[int, list[float]] = {}
+    for r in runs:
+        out.setdefault(r.seed, []).append(float(getattr(r, attr)))
+    return out
 
 
 def summarise(runs: Sequence[LiveRun], scenarios: Sequence[LiveScenario] | None = None,
@@ -219,11 +243,16 @@ def summarise(runs: Sequence[LiveRun], scenarios: Sequence[LiveScenario] | None 
             mine = [r for r in runs if r.scenario == sc and r.strategy == name]
             if not mine:
                 continue
-            s = mean_ci95([r.score for r in mine])
-            b = mean_ci95([r.building_term for r in mine])
+            score_by_seed, building_by_seed = _by_seed(mine, "score"), _by_seed(mine, "building_term")
+            s = mean_ci95(list(seed_means(score_by_seed).values()))  # n = seeds; repeats are averaged first
+            b = mean_ci95(list(seed_means(building_by_seed).values()))
             results.append({"scenario": sc, "strategy": name, **s.to_json(),
                             "building_term": b.mean,
-                            "extinguish_commands": float(np.mean([r.extinguish_commands for r in mine]))})
+                            "extinguish_commands": float(np.mean([r.extinguish_commands for r in mine])),
+                            "runs": len(mine), "spread": seed_spread(score_by_seed).to_json(),
+                            "building_term_spread": seed_spread(building_by_seed).to_json(),
+                            "missed_brigade_steps": int(sum(r.missed_brigade_steps for r in mine)),
+                            "brigade_steps": int(sum(r.brigade_steps for r in mine))})
     return {"world": "rcrs-server (live kernel, fire-era profile)", "results": results,
             "paired": paired(runs, sc_order, c_order), "runs": [asdict(r) for r in runs]}
 
@@ -231,20 +260,25 @@ def summarise(runs: Sequence[LiveRun], scenarios: Sequence[LiveScenario] | None 
 def paired(runs: Sequence[LiveRun], scenarios: Sequence[str], names: Sequence[str]) -> list[dict]:
     """Each contender minus the first one (the reference), seed by seed: the kernel's randomness (which
     ignitions, which civilians a collapse buries) is shared by a seed, so the paired difference shows what
-    the contender changed with much less noise than two separate means. Score and building term √B."""
+    the contender changed with much less noise than two separate means. Score and building term √B; with
+    repeats, each seed's repeat mean."""
     if not names:
         return []
     reference = names[0]
     out = []
+
+    def means(sc: str, name: str, attr: str) -> dict[int, float]:
+        return seed_means(_by_seed([r for r in runs if r.scenario == sc and r.strategy == name], attr))
+
     for sc in scenarios:
-        ref = {r.seed: r for r in runs if r.scenario == sc and r.strategy == reference}
+        ref, ref_b = means(sc, reference, "score"), means(sc, reference, "building_term")
         for name in names[1:]:
-            mine = {r.seed: r for r in runs if r.scenario == sc and r.strategy == name}
+            mine, mine_b = means(sc, name, "score"), means(sc, name, "building_term")
             seeds = sorted(set(ref) & set(mine))
             if not seeds:
                 continue
-            d = paired_difference([mine[k].score for k in seeds], [ref[k].score for k in seeds])
-            db = paired_difference([mine[k].building_term for k in seeds], [ref[k].building_term for k in seeds])
+            d = paired_difference([mine[k] for k in seeds], [ref[k] for k in seeds])
+            db = paired_difference([mine_b[k] for k in seeds], [ref_b[k] for k in seeds])
             out.append({"scenario": sc, "strategy": name, "reference": reference, **d.to_json(),
                         "building_term": {"mean": db.mean, "ci95": [db.lo, db.hi]}})
     return out
@@ -274,6 +308,20 @@ def markdown(summary: dict) -> str:
     building = [f"{sc}: " + ", ".join(f"{n} {cell[(sc, n)]['building_term']:.3f}" for n in names if (sc, n) in cell)
                 for sc in scenarios]
     lines.append("Building term √B (what fire-fighting moves on today's server), mean: " + "; ".join(building))
+    spread = [r for r in results if r.get("spread", {}).get("within_seed_sd") is not None]
+    if spread:
+        lines += ["", "Same seed, same command, run again: within-seed spread (pooled SD of the repeats) beside "
+                  "the between-seed spread (SD of the seeds' repeat means):", "",
+                  "| scenario | contender | √B within-seed SD | √B between-seed SD | score within-seed SD | "
+                  "score between-seed SD | seeds × runs |", "|---|---|---|---|---|---|---|"]
+
+        def sd(v: float | None) -> str:
+            return "—" if v is None else f"{v:.3f}"
+
+        for r in spread:
+            b, sc_ = r["building_term_spread"], r["spread"]
+            lines.append(f"| {r['scenario']} | {r['strategy']} | {sd(b['within_seed_sd'])} | {sd(b['between_seed_sd'])} "
+                         f"| {sd(sc_['within_seed_sd'])} | {sd(sc_['between_seed_sd'])} | {sc_['seeds']} × {r['runs']} |")
     pairs = summary.get("paired") or []
     if pairs:
         lines += ["", f"Paired by seed, minus {pairs[0]['reference']}:", "",
@@ -300,17 +348,21 @@ class LivePlay:
     launch: Callable[..., object] | None = None
     run_brigades: Callable[..., object] | None = None
     failures: tuple[type[BaseException], ...] = ()  # extra exceptions that mean "this run failed"
+    max_missed_fraction: float = MAX_MISSED_FRACTION
 
-    def __call__(self, scenario: LiveScenario, policy: Any, seed: int, attempt: int) -> EpisodeOutcome:
+    def __call__(self, scenario: LiveScenario, policy: Any, seed: int, attempt: int, *,
+                 repeat: int = 1) -> EpisodeOutcome:
         from tools.finetune import LiveEpisode
 
         name = getattr(policy, "name", "policy")
+        again = f"-repeat{repeat}" if repeat > 1 else ""
         episode = LiveEpisode(
             rcrs_home=self.rcrs_home, map=scenario.map,
-            run_root=self.run_root / scenario.name / f"{name}-seed{seed}",
+            run_root=self.run_root / scenario.name / f"{name}-seed{seed}{again}",
             scenario=Path(scenario.scenario) if scenario.scenario else None, brigades=self.brigades,
             think_time_ms=self.think_time_ms, timesteps=self.timesteps, stall_timeout=self.stall_timeout,
             netns=self.netns,
             launch=self.launch, run_brigades=self.run_brigades, failures=self.failures,
+            max_missed_fraction=self.max_missed_fraction,
         )
         return episode.play_policy(policy, attempt=attempt, kernel_seed=seed)

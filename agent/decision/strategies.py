@@ -12,6 +12,10 @@ Baselines of seed §5.1 plus the heuristic today's teams would use:
   untrained agent of the paper, ε = 1);
 - ``adf``: the nearest building to me that is on fire but not an inferno (codes 1–2), falling back to the
   nearest inferno; refills when water <= max water per step (ADF's default request threshold).
+
+Live only (`LIVE_STRATEGY_NAMES`): ``rest``, brigades that connect and rest every step: the do-nothing
+baseline on the same footing as the others (same launcher, same connect, same checks). sim_lite has no
+such brigade, so offline evaluation does not list it.
 """
 
 from __future__ import annotations
@@ -97,7 +101,23 @@ class AdfHeuristic:
         return config.max_water_per_step
 
 
+@dataclass
+class RestEveryStep:
+    """No fire-fighting at all. `rests` tells the tactics to send AKRest every step (no search, no refill)."""
+
+    name: str = "rest"
+    rests: bool = True
+
+    def choose(self, view: FireView, me: int) -> int | None:
+        return None
+
+    def refill_threshold(self, config: FireConfig) -> int:
+        return rules.refill_threshold(config)
+
+
 STRATEGY_NAMES = (*ACTIONS, "random", "adf")
+#: What a live run (`connect`, `evaluate --live`) can play: the strategies above and the do-nothing baseline.
+LIVE_STRATEGY_NAMES = (*STRATEGY_NAMES, "rest")
 
 
 def make_strategy(name: str, rng: np.random.Generator | None = None) -> Strategy:
@@ -110,4 +130,6 @@ def make_strategy(name: str, rng: np.random.Generator | None = None) -> Strategy
         return RandomAction(rng)
     if name == "adf":
         return AdfHeuristic()
-    raise ValueError(f"unknown strategy {name!r}; known: {', '.join(STRATEGY_NAMES)}")
+    if name == "rest":
+        return RestEveryStep()
+    raise ValueError(f"unknown strategy {name!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}")

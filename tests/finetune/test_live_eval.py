@@ -10,7 +10,7 @@ from finetune_fakes import FakeKernelError, FakeLauncher, FakeRunner
 
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
-from agent.decision.strategies import STRATEGY_NAMES
+from agent.decision.strategies import LIVE_STRATEGY_NAMES
 from tools import live_eval as le
 from tools.finetune import EpisodeFailed, EpisodeOutcome
 
@@ -23,7 +23,7 @@ class ScriptedPlay:
         self.fail_first = set(fail_first)
         self.die_at = die_at
 
-    def __call__(self, scenario, policy, seed, attempt) -> EpisodeOutcome:
+    def __call__(self, scenario, policy, seed, attempt, repeat=1) -> EpisodeOutcome:
         name = "qtable" if isinstance(policy, QPolicy) else policy.name
         self.calls.append((scenario.name, name, seed, attempt))
         if self.die_at is not None and len(self.calls) == self.die_at:
@@ -44,7 +44,8 @@ def table(tmp_path):
 def test_parse_contenders(table):
     cs = le.parse_contenders([f"finetuned={table}", str(table).replace("tuned", "tuned")], "adf,random")
     assert [c.name for c in cs] == ["finetuned", "tuned", "adf", "random"]
-    assert [c.name for c in le.parse_contenders([], "all")] == list(STRATEGY_NAMES)
+    assert [c.name for c in le.parse_contenders([], "all")] == list(LIVE_STRATEGY_NAMES)
+    assert "rest" in LIVE_STRATEGY_NAMES  # the do-nothing baseline is listed beside the other strategies
     with pytest.raises(le.LiveEvalError, match="unknown strategy 'nope'"):
         le.parse_contenders([], "adf,nope")
     with pytest.raises(le.LiveEvalError, match="two contenders"):
@@ -80,7 +81,7 @@ def test_failed_run_is_retried_once_then_stops(tmp_path, table):
     assert len(runs) == 2
 
     class AlwaysFails(ScriptedPlay):
-        def __call__(self, *a):
+        def __call__(self, *a, **kw):
             raise EpisodeFailed("no fire brigade connected")
 
     with pytest.raises(le.LiveEvalError, match="failed twice"):

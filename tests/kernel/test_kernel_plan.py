@@ -177,3 +177,16 @@ def test_kernel_log_is_read_incrementally_line_by_line(tmp_path):
     with open(out, "a") as f:
         f.write('Exception in thread "Thread-0" java.lang.IllegalArgumentException\n')
     assert clog.update().crashed
+
+
+def test_a_connect_time_shorter_than_the_maps_measured_start_up_is_refused_up_front(fake_home, tmp_path):
+    from tools.kernel import StartupError
+    from tools.kernel.startup import record_startup
+
+    plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100, connect_time_ms=1000)  # nothing measured
+    record_startup("test", 12.5)  # what a launch measured on this machine (the test session's own file)
+    with pytest.raises(StartupError, match=r"--connect-time 1000 ms is shorter than the start-up measured for "
+                                           r"map test \(12500 ms\)"):
+        plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100, connect_time_ms=1000)
+    assert plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100,
+                    connect_time_ms=20000).settings.connect_time_ms == 20000

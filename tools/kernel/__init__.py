@@ -17,11 +17,12 @@ from tools.kernel.errors import (
     NetnsError,
     NotABuiltCheckoutError,
     ScenarioError,
+    StartupError,
 )
 from tools.kernel.launcher import KernelHandle, KernelResult, free_port_pair, launch, plan_run
 
 __all__ = [
     "ComponentConnectError", "JavaError", "KernelError", "KernelHandle", "KernelResult", "KernelRunError",
-    "MapFilesError", "NetnsError", "NotABuiltCheckoutError", "ScenarioError", "free_port_pair", "launch",
+    "MapFilesError", "NetnsError", "NotABuiltCheckoutError", "ScenarioError", "StartupError", "free_port_pair", "launch",
     "plan_run",
 ]

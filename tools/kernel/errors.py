@@ -27,6 +27,10 @@ class ComponentConnectError(KernelError):
     """A simulator, the kernel or the civilians did not come up; the message ends with its log tail."""
 
 
+class StartupError(KernelError):
+    """A component joined after the kernel had started stepping, or a connect time too short for the map."""
+
+
 class KernelRunError(KernelError):
     """The run itself failed: the kernel died, stopped early, or left no score."""
 

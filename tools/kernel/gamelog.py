@@ -4,10 +4,17 @@ The kernel logs only the total score. Its game log holds the whole world at the 
 changes, so replaying it gives the building ratio B and the civilians' HP at each step, from which
 sim_lite's score functions (the one place the score rule lives) give both terms.
 
+It also holds, per step, the commands the kernel kept (`missed_steps`): a brigade-step with no command
+there is one whose command did not reach the kernel within the think time.
+
 Format (rcrs-server `rescuecore2.log.StreamLogWriter`, protobuf v2 log): an LZMA ("alone") stream of
 records, each a 4-byte big-endian length and one `LogProto`, whose oneof field 2 holds the initial
-entities (`InitialConditionsLogProto.entities`, field 1, repeated `EntityProto`) and field 6 a step's
-`UpdatesLogProto` (time = 1, changes = 2, a `ChangeSetProto`).
+entities (`InitialConditionsLogProto.entities`, field 1, repeated `EntityProto`), field 3 a step's
+commands (`CommandsLogProto`: time = 1, commands = 2, repeated `MessageProto`, as kept after the kernel's
+command filters), field 4 one agent's perception (`PerceptionLogProto`: time = 1, entityID = 2, ...),
+field 5 the kernel's config (`ConfigLogProto`: config = 1, a `ConfigProto`) and field 6 a step's
+`UpdatesLogProto` (time = 1, changes = 2, a `ChangeSetProto`). Each step t logs the perceptions of t, then
+the commands of t, then the updates of t.
 """
 
 from __future__ import annotations
@@ -18,15 +25,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from google.protobuf.message import DecodeError as ProtobufDecodeError
 
 from protocol import decode_changeset, decode_entities, iter_fields, read_varint, schema
 from protocol.errors import DecodeError
-from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
+from protocol.urn import BUILDING_TYPES, ComponentURN, EntityURN, PropertyURN
 from sim_lite.score import Score, Scorer, civilian_score
 from tools.kernel.errors import KernelRunError
 
 _INITIAL_CONDITIONS = 2
+_COMMANDS = 3
+_PERCEPTION = 4
+_CONFIG = 5
 _UPDATE = 6
+_AGENT_ID = int(ComponentURN.AGENT_ID)
+_TIME = int(ComponentURN.TIME)
 
 
 @dataclass(frozen=True)
@@ -110,3 +123,128 @@ def replay_scores(path: Path) -> list[StepScore]:
     if fieryness is None:
         raise KernelRunError(f"{path} holds no initial world (not a complete rcrs-server game log?)")
     return out
+
+
+# --------------------------------------------------------------------------------------------- missed steps
+
+
+@dataclass(frozen=True)
+class MissedSteps:
+    """Which brigade-steps had no command in the kernel's command log.
+
+    A brigade-step (brigade b, step t) counts when the kernel perceived for b at t (b was connected), t is at
+    or after ``kernel.agents.ignoreuntil`` (earlier commands are all dropped) and b was neither dead nor buried
+    (the kernel drops those brigades' actions by rule, not by lateness). It is missed when the commands the
+    kernel kept for t hold none from b: the command arrived after the think time, or never.
+    """
+
+    think_time_ms: int | None
+    ignore_until: int
+    brigade_steps: int
+    missed: dict[int, list[int]]  # brigade id -> the steps it missed (every counted brigade has an entry)
+    steps_by_brigade: dict[int, int]  # brigade id -> its counted brigade-steps
+
+    @property
+    def total(self) -> int:
+        return sum(len(v) for v in self.missed.values())
+
+    @property
+    def fraction(self) -> float:
+        return self.total / self.brigade_steps if self.brigade_steps else 0.0
+
+    def to_json(self) -> dict:
+        return {"think_time_ms": self.think_time_ms, "ignore_until": self.ignore_until,
+                "brigade_steps": self.brigade_steps, "missed": self.total,
+                "per_brigade": {str(b): {"steps": self.steps_by_brigade[b], "missed": len(v), "missed_at": v}
+                                for b, v in sorted(self.missed.items())}}
+
+
+def _config(payload: bytes) -> dict[str, str]:
+    for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
+        if f == 1:
+            return dict(schema.ConfigProto.FromString(payload[s:e]).data)
+    return {}
+
+
+def _time_and(payload: bytes, second: int) -> tuple[int, list[tuple[int, int]]]:
+    """(field 1 as a varint, spans of every `second` field)."""
+    time, spans = 0, []
+    for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
+        if f == 1:
+            time = read_varint(payload, s, e)[0]
+        elif f == second:
+            spans.append((s, e))
+    return int(time), spans
+
+
+def missed_steps(path: Path) -> MissedSteps:
+    """Count, per brigade, the steps whose command did not reach the kernel in time (see `MissedSteps`)."""
+    try:
+        return _missed_steps(path)
+    except (ProtobufDecodeError, DecodeError) as exc:
+        raise KernelRunError(f"{path}: malformed log record: {exc}") from None
+
+
+def _missed_steps(path: Path) -> MissedSteps:
+    config: dict[str, str] = {}
+    brigades: set[int] = set()
+    excused: set[int] = set()  # brigades dead or buried in the world the kernel filters against
+    perceived: set[int] = set()  # brigades perceived at the current step
+    missed: dict[int, list[int]] = {}
+    counted: dict[int, int] = {}
+    hp: dict[int, int] = {}
+    buried: dict[int, int] = {}
+    seen_world = False
+    for number, payload in records(path):
+        if number == _CONFIG:
+            config = _config(payload)
+        elif number == _INITIAL_CONDITIONS:
+            seen_world = True
+            protos = [schema.EntityProto.FromString(payload[s:e])
+                      for f, _wt, s, e in iter_fields(payload, 0, len(payload)) if f == 1]
+            for ent in decode_entities(protos):
+                if ent.urn == EntityURN.FIRE_BRIGADE:
+                    brigades.add(ent.id)
+                    hp[ent.id] = int(ent.value(PropertyURN.HP, 10000))
+                    buried[ent.id] = int(ent.value(PropertyURN.BURIEDNESS, 0))
+            excused = {b for b in brigades if hp[b] <= 0 or buried[b] > 0}
+        elif number == _PERCEPTION:
+            time, _ = _time_and(payload, 0)
+            agent = next((read_varint(payload, s, e)[0] for f, _wt, s, e in iter_fields(payload, 0, len(payload))
+                          if f == 2), None)
+            if agent in brigades:
+                perceived.add(int(agent))
+        elif number == _COMMANDS:
+            time, spans = _time_and(payload, 2)
+            senders = set()
+            for s, e in spans:  # only who sent it and for which step (the kernel kept only Time == t)
+                components = schema.MessageProto.FromString(payload[s:e]).components
+                agent, stamp = components.get(_AGENT_ID), components.get(_TIME)
+                if agent is not None and stamp is not None and stamp.intValue == time:
+                    senders.add(int(agent.entityID))
+            ignore_until = int(config.get("kernel.agents.ignoreuntil", "0") or 0)
+            if time >= ignore_until:
+                for b in sorted(perceived - excused):
+                    counted[b] = counted.get(b, 0) + 1
+                    mine = missed.setdefault(b, [])
+                    if b not in senders:
+                        mine.append(time)
+            perceived = set()
+        elif number == _UPDATE:
+            _, spans = _time_and(payload, 2)
+            for s, e in spans:
+                for c in schema.ChangeSetProto.FromString(payload[s:e]).changes:
+                    if c.entityID not in brigades:
+                        continue
+                    for p in c.properties:  # HP and buriedness are plain ints (intValue)
+                        if p.urn == PropertyURN.HP and p.defined:
+                            hp[c.entityID] = int(p.intValue)
+                        elif p.urn == PropertyURN.BURIEDNESS and p.defined:
+                            buried[c.entityID] = int(p.intValue)
+            excused = {b for b in brigades if hp[b] <= 0 or buried[b] > 0}
+    if not seen_world:
+        raise KernelRunError(f"{path} holds no initial world (not a complete rcrs-server game log?)")
+    think = config.get("kernel.agents.think-time")
+    return MissedSteps(think_time_ms=int(think) if think and think.isdigit() else None,
+                       ignore_until=int(config.get("kernel.agents.ignoreuntil", "0") or 0),
+                       brigade_steps=sum(counted.values()), missed=missed, steps_by_brigade=counted)

@@ -30,12 +30,22 @@ from agent.atomic import atomic_write
 from sim_lite.city import Scenario
 from tools.kernel.checkout import Checkout, MapSource, find_java, open_checkout, resolve_map
 from tools.kernel.errors import ComponentConnectError, KernelError, KernelRunError, ScenarioError
-from tools.kernel.gamelog import replay_scores
+from tools.kernel.gamelog import missed_steps, replay_scores
 from tools.kernel.gmlmap import read_map_areas
 from tools.kernel.netns import enter_loopback_namespace
 from tools.kernel.profile import Profile, RunSettings, load_profile, overlay_text
 from tools.kernel.scenario import check_scenario, read_scenario, unfilled_slots, write_scenario
 from tools.kernel.scenarios import default_scenario
+from tools.kernel.startup import (
+    Expected,
+    all_joined,
+    check_connect_time,
+    is_join_line,
+    raise_if_late,
+    read_joins,
+    record_startup,
+    startup_problems,
+)
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +53,7 @@ OVERLAY = "firebrigade.cfg"
 POLL_S = 0.05  # how often the logs are looked at while waiting for an event in them
 STOP_GRACE_S = 5.0
 WATCH_GRACE_S = 5.0
+JOIN_GRACE_S = 10.0  # after a component reports success, how long its acknowledge may take to be logged
 
 
 @dataclass(frozen=True)
@@ -54,22 +65,26 @@ class Component:
     config: str
     heap_mb: int
     slot_field: str | None = None  # for agents: the Scenario field whose slots it fills ("*n" instances)
+    kernel_name: str = ""  # what the kernel's log calls it when it joins (a simulator's name, an agent's class)
 
     def launch_arg(self) -> str:
         return f"{self.java_class}*n" if self.slot_field else self.java_class
 
 
 SIMULATORS = (
-    Component("misc", "misc.MiscSimulator", "misc.cfg", 512),
-    Component("traffic", "traffic3.simulator.TrafficSimulator", "traffic3.cfg", 1024),
-    Component("fire", "firesimulator.FireSimulatorWrapper", "resq-fire.cfg", 1024),
-    Component("ignition", "ignition.IgnitionSimulator", "ignition.cfg", 512),
-    Component("collapse", "collapse.CollapseSimulator", "collapse.cfg", 512),
-    Component("clear", "clear.ClearSimulator", "clear.cfg", 512),
+    Component("misc", "misc.MiscSimulator", "misc.cfg", 512, kernel_name="misc.MiscSimulator"),
+    Component("traffic", "traffic3.simulator.TrafficSimulator", "traffic3.cfg", 1024,
+              kernel_name="traffic3.simulator.TrafficSimulator"),
+    Component("fire", "firesimulator.FireSimulatorWrapper", "resq-fire.cfg", 1024,
+              kernel_name="firesimulator.FireSimulatorWrapper"),
+    Component("ignition", "ignition.IgnitionSimulator", "ignition.cfg", 512, kernel_name="Ignition simulator"),
+    Component("collapse", "collapse.CollapseSimulator", "collapse.cfg", 512, kernel_name="Collapse Simulator v1.1"),
+    Component("clear", "clear.ClearSimulator", "clear.cfg", 512, kernel_name="Area Model Clear Simulator"),
 )
 # The checkout's own agents fill the civilian slots; brigades are ours. (rcrs-server HEAD ships no sample
 # police, ambulance, centre or fire brigade agents, so scenarios with such slots cannot be run here.)
-SAMPLE_CIVILIANS = Component("civilian", "sample.SampleCivilian", "civilian.cfg", 1512, "civilians")
+SAMPLE_CIVILIANS = Component("civilian", "sample.SampleCivilian", "civilian.cfg", 1512, "civilians",
+                             kernel_name="sample.SampleCivilian")
 
 # Our own log4j 1.2 setup for every Java process of a run: one file per module in the run's log dir,
 # the kernel at debug (its per-step score is a debug line), everything else at info on the process's stdout.
@@ -126,9 +141,20 @@ class KernelResult:
     buildings_burning: int | None = None  # fieryness 1-3 at the end
     buildings_extinguished: int | None = None  # fieryness 4-7: put out (by water, or burnt partly then out)
     buildings_burnt_out: int | None = None
+    # From the kernel's command log (tools.kernel.gamelog.missed_steps): brigade-steps counted, those whose
+    # command did not reach the kernel within the think time, and per brigade id the steps it missed.
+    brigade_steps: int | None = None
+    missed_brigade_steps: int | None = None
+    missed_by_brigade: dict[str, list[int]] = field(default_factory=dict)
+
+    @property
+    def missed_fraction(self) -> float | None:
+        if self.brigade_steps is None or self.missed_brigade_steps is None:
+            return None
+        return self.missed_brigade_steps / self.brigade_steps if self.brigade_steps else 0.0
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "missed_fraction": self.missed_fraction}
 
 
 class LogTail:
@@ -181,9 +207,12 @@ class KernelLog(LogTail):
         self.up = self.start_failed = self.port_in_use = self.shut_down = False
         self.steps = 0
         self.scores: list[float] = []
+        self.join_lines: list[str] = []  # step starts, connects and acknowledges (tools.kernel.startup)
 
     def update(self) -> KernelLog:
         for line in self.new_lines():
+            if line.startswith("INFO kernel") and is_join_line(line):
+                self.join_lines.append(line)
             if line.startswith("DEBUG kernel") and (m := _SCORE.match(line)):
                 self.scores.append(float(m.group(1)))
             elif m := _STEP_DONE.match(line):
@@ -285,6 +314,7 @@ def plan_run(rcrs_home: str | os.PathLike[str], map_: str | os.PathLike[str], *,
     else:
         scen, origin = default_scenario(source.name, areas)
     check_scenario(scen, areas, source=origin)
+    check_connect_time(source.name, connect_time_ms)
     if not scen.fire_brigades:
         raise ScenarioError(f"{origin} has no fire brigade slots: there would be nothing for our agent to do")
     components = list(SIMULATORS) + ([SAMPLE_CIVILIANS] if scen.civilians else [])
@@ -369,6 +399,7 @@ class KernelHandle:
         self._wait_for("kernel", lambda: self._kernel_log.update().up and _listening(self.port),
                        "to listen", self._kernel_log)
         progress(f"kernel listening on port {self.port}")
+        listening = time.monotonic()
         sims = [c for c in self.plan.components if c.slot_field is None]
         agents = [c for c in self.plan.components if c.slot_field is not None]
         for c in sims + agents:
@@ -384,6 +415,40 @@ class KernelHandle:
                            f"to connect {n} agents", logs[c.name], may_exit=True)
             progress(f"{n} {c.name} agents connected")
         self._startup_s = time.monotonic() - self._started
+        self._check_joined_in_time()
+        record_startup(self.plan.map_source.name, time.monotonic() - listening)
+
+    def expected_joins(self) -> list[Expected]:
+        """What must have joined before step 1: every simulator, and each civilian slot's agent."""
+        return [Expected(f"{c.name} simulator" if c.slot_field is None else f"{c.name} agents",
+                         "simulator" if c.slot_field is None else "agent", c.kernel_name,
+                         1 if c.slot_field is None else self._slots(c))
+                for c in self.plan.components]
+
+    def _check_joined_in_time(self) -> None:
+        """Each component said "success"; the kernel's own log must show it joined before step 1.
+
+        The acknowledges may be logged a moment after the components' lines: wait for them (briefly).
+        """
+        expected = self.expected_joins()
+        deadline = time.monotonic() + JOIN_GRACE_S
+        while True:
+            joins = read_joins(self._kernel_log.update().join_lines)
+            if all_joined(joins, expected) or time.monotonic() > deadline:
+                break
+            time.sleep(POLL_S)
+        raise_if_late(startup_problems(joins, expected), self.plan.settings.connect_time_ms)
+
+    def startup_problems(self) -> list[str]:
+        """From the whole kernel log: expected components late or missing, and agents (ours) that joined late."""
+        joins = read_joins(self._kernel_log.update().join_lines)
+        problems = startup_problems(joins, self.expected_joins())
+        ours = [j for j in joins if j.kind == "agent" and j.late
+                and j.name not in {c.kernel_name for c in self.plan.components}]
+        if ours:
+            problems.append(f"{len(ours)} fire brigade(s) joined at steps "
+                            + ", ".join(str(j.step) for j in ours))
+        return problems
 
     def _slots(self, c: Component) -> int:
         return len(getattr(self.plan.scenario, c.slot_field or ""))
@@ -462,6 +527,7 @@ class KernelHandle:
             self._await_shutdown()
         finally:
             self.stop()
+        raise_if_late(self.startup_problems(), self.plan.settings.connect_time_ms)
         self._result = self._make_result(terms)
         return self._result
 
@@ -484,7 +550,20 @@ class KernelHandle:
             component_logs={k: str(v) for k, v in self._outs.items()})
         if terms and score is not None:
             self._add_terms(result)
+        self._add_missed(result)
         return result
+
+    @staticmethod
+    def _add_missed(result: KernelResult) -> None:
+        """Which brigade-steps had no command reach the kernel in time, from its command log."""
+        try:
+            missed = missed_steps(Path(result.game_log))
+        except KernelRunError as exc:
+            log.warning("could not count missed brigade-steps: %s", exc)
+            return
+        result.brigade_steps = missed.brigade_steps
+        result.missed_brigade_steps = missed.total
+        result.missed_by_brigade = {str(b): steps for b, steps in sorted(missed.missed.items())}
 
     def _add_terms(self, result: KernelResult) -> None:
         """Split the final score into its terms by replaying the game log (the kernel logs only the total)."""
