@@ -188,12 +188,18 @@ class _Team:
         self.rewarded_times: set[int] = set()
         self.reward_sum = 0.0
         self.times: set[int] = set()
-        self.step_started: dict[int, float] = {}  # step -> when its first KASense reached the team
+        self.last_sense: dict[int, float] = {}  # step -> when the team read its last KASense of that step
+        self.answered: dict[tuple[int, int], float] = {}  # (brigade, step) -> when its command went out
 
-    def sensed(self, time: int) -> float:
-        """The team's clock for step `time`: when the first of its KASense was read (the kernel's think time
-        runs from about then, PROTOCOL.md §4.3, whichever brigade the event loop serves first)."""
-        return self.step_started.setdefault(time, _time.perf_counter())
+    def sensed(self, time: int) -> None:
+        """Note a KASense of step `time` read now. The kernel's think time runs from when it has queued every
+        KASense of the step (PROTOCOL.md §4.3): the team's last one of the step is the nearest we see of that."""
+        self.last_sense[time] = _time.perf_counter()
+
+    def late_steps(self, brigade: int, think_time_ms: int) -> list[int]:
+        """Steps whose command from `brigade` went out more than the think time after the step's last KASense."""
+        return sorted(t for (b, t), sent in self.answered.items()
+                      if b == brigade and is_late((sent - self.last_sense[t]) * 1000.0, think_time_ms))
 
     def join(self, ok: Any) -> WorldModel:
         if self.world is None:
@@ -259,7 +265,7 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if msg.agent_id != brigade.id:
                 log.warning("brigade %d: KASense for agent %d ignored", brigade.id, msg.agent_id)
                 continue
-            step_started = team.sensed(int(msg.time))
+            team.sensed(int(msg.time))
             world.merge_sense(msg)
             result.last_time = t = int(msg.time)
             started = _time.perf_counter()
@@ -273,12 +279,10 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if action is not None:
                 await conn.send(to_message(action, brigade.id, t))
                 team.account(t)
-                answered_ms = (_time.perf_counter() - step_started) * 1000.0
-                if is_late(answered_ms, world.config.think_time_ms):
-                    result.late_steps.append(t)
-                    log.warning("brigade %d: step %d answered %.0f ms after the step's first KASense (think "
-                                "time %d ms; its own decision took %.0f ms)", brigade.id, t, answered_ms,
-                                world.config.think_time_ms, spent * 1000.0)
+                team.answered[(brigade.id, t)] = _time.perf_counter()
+            if spent * 1000.0 > world.config.think_time_ms / 2:
+                log.info("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t, spent * 1000.0,
+                         world.config.think_time_ms)
         elif isinstance(msg, m.Shutdown):
             raise _End("shutdown", f"kernel shutdown after step {result.last_time}")
         else:
@@ -426,6 +430,13 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
 
 def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, seconds: float) -> RunSummary:
     played = [r for r in results if r.agent_id is not None]
+    if team.world is not None:  # every step is over now: each step's last KASense is known
+        think = team.world.config.think_time_ms
+        for r in played:
+            r.late_steps = team.late_steps(int(r.agent_id), think)
+        late = sum(len(r.late_steps) for r in played)
+        if late:
+            log.warning("%d brigade-step(s) answered later than the %d ms think time", late, think)
     if played:
         worst = max(played, key=lambda r: EXIT_CODES.get(r.end_reason, 1))
         code = EXIT_CODES.get(worst.end_reason, 1)

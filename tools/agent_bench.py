@@ -25,7 +25,7 @@ from agent.world import WorldModel
 from protocol import schema
 from protocol.entities import Config, Edge, Entity, Property
 from protocol.messages import KAConnectOK, KASense, decode_message, encode_message
-from protocol.trace import read_trace
+from protocol.trace import iter_trace, read_trace
 from protocol.urn import EntityURN as E
 from protocol.urn import PropertyURN as P
 
@@ -304,12 +304,14 @@ def team_traces(folder: Path) -> list[Path]:
     return sorted(folder.glob("*firebrigade-*.jsonl.gz"), key=number)
 
 
-def _team_payloads(folder: Path) -> list[tuple[bytes, dict[int, bytes]]]:
+def _team_payloads(folder: Path, max_steps: int | None = None) -> list[tuple[bytes, dict[int, bytes]]]:
     """(KAConnectOK payload, {step: KASense payload}) per connection that got an entity, in connect order."""
     out = []
     for path in team_traces(folder):
         ok, senses = None, {}
-        for f in read_trace(path).frames:
+        for f in iter_trace(path):
+            if max_steps is not None and len(senses) >= max_steps:
+                break
             if f.dir != "to_agent":
                 continue
             msg = decode_message(f.payload)
@@ -322,14 +324,15 @@ def _team_payloads(folder: Path) -> list[tuple[bytes, dict[int, bytes]]]:
     return out
 
 
-def time_team_steps(folder: Path, make_policy: Callable[[], object]) -> TeamStepTiming | None:
+def time_team_steps(folder: Path, make_policy: Callable[[], object],
+                    max_steps: int | None = None) -> TeamStepTiming | None:
     """Replay a recorded team (one shared world, as `agent.client` plays it) and time each team step.
 
     The world and the brigades are built first and the collector is told to leave them alone
     (`gc.freeze`), as the client does once its brigades are connected; then every step merges and decides
     for each brigade in connect order.
     """
-    team_data = _team_payloads(folder)
+    team_data = _team_payloads(folder, max_steps)
     if not team_data:
         return None
     oks = [decode_message(ok) for ok, _ in team_data]
@@ -339,7 +342,7 @@ def time_team_steps(folder: Path, make_policy: Callable[[], object]) -> TeamStep
     team = [int(ok.agent_id) for ok in oks]
     policy = make_policy()
     brigades = [Brigade(ok.agent_id, world, policy, team) for ok in oks]
-    steps = sorted(set().union(*(s.keys() for _, s in team_data)))
+    steps = sorted(set().union(*(s.keys() for _, s in team_data)))[:max_steps]
     parse = schema.MessageProto.FromString
     cpu, wall, bare = [], [], []
     gc.collect()

@@ -56,6 +56,9 @@ class FakeResult:
     civilian_term: float
     steps: int
     log_dir: Path | None = None
+    brigade_steps: int | None = None  # the kernel's count of brigade-steps and of those missed
+    missed_brigade_steps: int | None = None
+    missed_by_brigade: dict[str, list[int]] = field(default_factory=dict)
 
 
 @dataclass
@@ -87,6 +90,7 @@ class FakeLauncher:
     launch_errors: dict[int, Exception] = field(default_factory=dict)
     wait_errors: dict[int, Exception] = field(default_factory=dict)
     scores: list[float] = field(default_factory=list)
+    missed: dict[int, dict[str, list[int]]] = field(default_factory=dict)  # call -> brigade id -> missed steps
     calls: list[dict] = field(default_factory=list)
     kernels: list[FakeKernel] = field(default_factory=list)
 
@@ -96,8 +100,10 @@ class FakeLauncher:
         if n in self.launch_errors:
             raise self.launch_errors[n]
         score = self.scores[n - 1] if n - 1 < len(self.scores) else 1.0 + 0.1 * n
-        k = FakeKernel(port=27000 + n, result=FakeResult(score, score / 2, 2.0, len(FIRE_STEPS)),
-                       wait_error=self.wait_errors.get(n))
+        missed = self.missed.get(n, {"900": [], "901": []})
+        result = FakeResult(score, score / 2, 2.0, len(FIRE_STEPS), brigade_steps=200,
+                            missed_brigade_steps=sum(len(v) for v in missed.values()), missed_by_brigade=missed)
+        k = FakeKernel(port=27000 + n, result=result, wait_error=self.wait_errors.get(n))
         self.kernels.append(k)
         return k
 

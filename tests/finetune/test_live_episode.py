@@ -108,3 +108,23 @@ def test_a_score_without_its_terms_is_kept_as_nan_and_survives_resume(tmp_path):
     result = ft.run_finetune(ft.FinetuneRequest(out=out, episodes=2, settings=settings, resume=True),
                              _episode(tmp_path, FakeLauncher(), FakeRunner()))
     assert np.isnan(result.state.rows[0].building_term) and result.state.rows[1].building_term == 0.55
+
+
+def test_an_episode_missing_the_think_time_too_often_fails_and_is_retried(tmp_path):
+    """Kernel's count: 2 of 200 brigade-steps missed (1 %) is valid, 3 (1.5 %) is not: retried, and the
+    CSV carries the counts of the episode that did count."""
+    start = QTable.zeros().save(tmp_path / "pre.npz")
+    settings = ft.settings_for(map="test", scenario=None, brigades="all", seed=3, think_time_ms=None,
+                               timesteps=None, qtable_in=start)
+    launcher = FakeLauncher(missed={1: {"900": [5, 6], "901": [9]}, 2: {"900": [7], "901": [8]}})
+    result = ft.run_finetune(ft.FinetuneRequest(out=tmp_path / "ft.npz", episodes=1, settings=settings),
+                             _episode(tmp_path, launcher, FakeRunner()))
+    (row,) = result.state.rows
+    assert row.attempts == 2 and len(launcher.calls) == 2
+    assert "3 of 200 brigade-steps (1.5 %) had no command reach the kernel in its think time" in result.state.failures[0]
+    (csv_row,) = ft.read_csv_rows(result.csv_path)
+    assert (csv_row["brigade_steps"], csv_row["missed_brigade_steps"]) == ("200", "2")
+    assert csv_row["missed_by_brigade"] == "900:1 901:1"
+    with pytest.raises(ft.EpisodeFailed, match="limit 0 %"):
+        _episode(tmp_path, FakeLauncher(missed={1: {"900": [5]}}), FakeRunner(),
+                 max_missed_fraction=0.0)(episode=1, attempt=1, learner=_learner())

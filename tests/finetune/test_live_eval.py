@@ -131,3 +131,44 @@ def test_paired_differences_remove_the_shared_seed_noise(tmp_path, table):
     assert pair["building_term"]["mean"] == pytest.approx(-1 / 3)
     md = le.markdown(summary)
     assert "| test | adf | -1.000 [-1.000, -1.000] | -0.333 [-0.333, -0.333] | 3 |" in md
+
+
+class NoisyPlay(ScriptedPlay):
+    """Score = base + seed / 10 + a repeat part (+-0.01): the seed moves results ten times the repeat noise."""
+
+    def __call__(self, scenario, policy, seed, attempt, repeat=1) -> EpisodeOutcome:
+        name = policy.name
+        self.calls.append((scenario.name, name, seed, attempt, repeat))
+        base = {"adf": 2.0, "rest": 1.0}[name]
+        score = base + seed / 10 + (0.01 if repeat == 1 else -0.01)
+        return EpisodeOutcome(score=score, building_term=score / 3, civilian_term=3.0, steps=300, reward_sum=0.0,
+                              extinguish_commands=0 if name == "rest" else 5, brigades=2, brigade_steps=100,
+                              missed_brigade_steps=repeat - 1)
+
+
+def test_repeats_give_the_within_seed_spread_beside_the_between_seed_one(tmp_path):
+    scenarios = [le.LiveScenario("test", "test")]
+    contenders = le.parse_contenders([], "adf,rest")
+    play = NoisyPlay()
+    runs_file = tmp_path / "runs.jsonl"
+    runs = le.run_live_evaluation(scenarios, contenders, [1, 2, 3], play, repeats=2, runs_file=runs_file)
+    assert len(runs) == 12 and {c[4] for c in play.calls} == {1, 2}
+    assert sorted(r.key for r in le.read_runs(runs_file)) == sorted(r.key for r in runs)
+    summary = le.summarise(runs, scenarios, contenders)
+    adf = summary["results"][0]
+    assert adf["strategy"] == "adf" and adf["n"] == 3 and adf["runs"] == 6  # seeds are the unit
+    assert adf["mean"] == pytest.approx(2.2)  # the repeat means 2.1, 2.2, 2.3
+    assert adf["spread"]["within_seed_sd"] == pytest.approx(0.02 / np.sqrt(2))
+    assert adf["spread"]["between_seed_sd"] == pytest.approx(0.1)
+    assert adf["building_term_spread"]["between_seed_sd"] == pytest.approx(0.1 / 3)
+    assert (adf["missed_brigade_steps"], adf["brigade_steps"]) == (3, 600)
+    (pair,) = summary["paired"]
+    assert pair["strategy"] == "rest" and pair["n"] == 3 and pair["mean"] == pytest.approx(-1.0)
+    md = le.markdown(summary)
+    assert "| test | rest | 0.005 | 0.033 | 0.014 | 0.100 | 3 × 6 |" in md
+
+
+def test_repeats_must_be_positive():
+    with pytest.raises(le.LiveEvalError, match="repeats must be >= 1"):
+        le.run_live_evaluation([le.LiveScenario("test", "test")], le.parse_contenders([], "adf"), [1],
+                               ScriptedPlay(), repeats=0)

@@ -14,7 +14,7 @@ from protocol._wire import length_delimited, varint
 from protocol.entities import ChangeSet, Entity, EntityChange, Property
 from protocol.urn import EntityURN, PropertyURN
 from tools.kernel.errors import KernelRunError
-from tools.kernel.gamelog import replay_scores
+from tools.kernel.gamelog import missed_steps, replay_scores
 
 DATA = Path(__file__).parent / "data"
 
@@ -96,3 +96,59 @@ def test_a_file_that_is_no_game_log_is_named(tmp_path):
     empty.write_bytes(lzma.compress(_record(1, b""), format=lzma.FORMAT_ALONE))
     with pytest.raises(KernelRunError, match="no initial world"):
         replay_scores(empty)
+
+
+# ---------------------------------------------------------------------------------------- missed steps
+
+
+def test_missed_steps_of_the_recorded_run_come_from_the_kernels_command_log():
+    """The recorded test-map run: 4 brigades, think time 60 ms, steps 3-300 count (ignoreuntil 3)."""
+    m = missed_steps(DATA / "test-fire-era-300.log.xz")
+    assert (m.think_time_ms, m.ignore_until) == (60, 3)
+    assert len(m.missed) == 4 and set(m.steps_by_brigade.values()) == {298}
+    assert m.brigade_steps == 4 * 298
+    # What that log holds: 23 brigade-steps had no command kept; all four brigades missed step 128.
+    assert m.total == 23 and sorted(len(v) for v in m.missed.values()) == [2, 2, 8, 11]
+    assert sum(128 in v for v in m.missed.values()) == 4
+    assert all(3 <= t <= 300 for v in m.missed.values() for t in v)
+    j = m.to_json()
+    assert j["missed"] == 23 and j["brigade_steps"] == 1192
+    assert sum(b["missed"] for b in j["per_brigade"].values()) == 23
+
+
+def _command(agent: int, time: int) -> bytes:
+    from protocol import messages as msg
+
+    return msg.encode_message(msg.AKRest(agent_id=agent, time=time))
+
+
+def _perception(time: int, agent: int) -> bytes:
+    return _record(4, b"\x08" + varint(time) + b"\x10" + varint(agent))
+
+
+def test_a_brigade_step_without_a_kept_command_is_missed_unless_dead_or_buried(tmp_path):
+    def brigade(i: int) -> Entity:
+        return Entity(EntityURN.FIRE_BRIGADE, i, (Property.of(PropertyURN.HP, 10000),
+                                                  Property.of(PropertyURN.BURIEDNESS, 0)))
+
+    config = length_delimited(b"\x0a", length_delimited(b"\x0a", length_delimited(b"\x0a", b"kernel.agents.ignoreuntil")
+                                                         + length_delimited(b"\x12", b"2")))
+    data = _record(1, b"") + _record(5, config)
+    data += _record(2, b"".join(length_delimited(b"\x0a", entity_bytes(e)) for e in (brigade(7), brigade(8))))
+    buried = ChangeSet((EntityChange(EntityURN.FIRE_BRIGADE, 8, (Property.of(PropertyURN.BURIEDNESS, 5),)),))
+    # step: (commands kept, the step's updates)
+    steps = {1: ([], ChangeSet()), 2: ([(7, 2), (8, 2)], ChangeSet()), 3: ([(8, 3), (7, 2)], buried),
+             4: ([(7, 4)], ChangeSet())}
+    for t, (commands, updates) in steps.items():
+        data += _perception(t, 7) + _perception(t, 8)
+        body = b"\x08" + varint(t) + b"".join(length_delimited(b"\x12", _command(a, when)) for a, when in commands)
+        data += _record(3, body)
+        data += _record(6, b"\x08" + varint(t) + length_delimited(b"\x12", changeset_body(updates)))
+    path = tmp_path / "rescue.log.xz"
+    path.write_bytes(lzma.compress(data, format=lzma.FORMAT_ALONE))
+    m = missed_steps(path)
+    assert m.ignore_until == 2
+    # Step 1 is before ignoreuntil; at 3 brigade 7's only command carries time 2 (a late one); from step 4
+    # brigade 8 is buried (its actions are dropped by rule, not missed).
+    assert m.missed == {7: [3], 8: []}
+    assert m.steps_by_brigade == {7: 3, 8: 2} and m.brigade_steps == 5 and m.fraction == pytest.approx(0.2)

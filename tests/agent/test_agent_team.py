@@ -1,0 +1,100 @@
+"""A team of twelve on Sakae (the recorded team in tests/agent/data/sakae-team): shortest paths without a
+whole tree per query, the civilian index, the do-nothing baseline, and the team-step replay of the bench."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import fb_worlds as worlds
+import numpy as np
+import pytest
+
+from agent.brigade import Brigade, Rest
+from agent.decision.strategies import make_strategy
+from agent.world import WorldModel
+from protocol.entities import ChangeSet, EntityChange, Property
+from protocol.messages import KAConnectOK, decode_message
+from protocol.trace import read_trace
+from protocol.urn import EntityURN as E
+from protocol.urn import PropertyURN as P
+from tools.agent_bench import team_traces, time_team_steps
+
+TEAM = Path(__file__).parent / "data" / "sakae-team"
+
+
+@pytest.fixture(scope="module")
+def sakae() -> WorldModel:
+    first = team_traces(TEAM)[0]
+    ok = next(m for m in (decode_message(f.payload) for f in read_trace(first).frames) if isinstance(m, KAConnectOK))
+    return WorldModel.from_connect_ok(ok)
+
+
+def _length(world: WorldModel, path: list[int]) -> float:
+    xy = [world.centre_of(a) for a in path]
+    return sum(math.dist(a, b) for a, b in zip(xy, xy[1:], strict=False))
+
+
+def test_one_off_paths_are_shortest_and_walk_passable_edges(sakae):
+    g = sakae.graph
+    rng = np.random.default_rng(4)
+    ids = g.ids.tolist()
+    checked = 0
+    for _ in range(40):
+        s, t = (int(x) for x in rng.choice(ids, size=2, replace=False))
+        trees = len(g._trees)
+        path = g.path(s, t)  # A* unless a tree for t is cached: a one-off path caches nothing
+        assert len(g._trees) == trees
+        best = g.distance(s, t)  # the backward tree (cached from now on)
+        if path is None:
+            assert best == math.inf
+            continue
+        checked += 1
+        assert path[0] == s and path[-1] == t
+        assert all(g.connected(a, b) for a, b in zip(path, path[1:], strict=False))
+        assert _length(sakae, path) == pytest.approx(best, rel=1e-9)
+        assert _length(sakae, g.path(s, t)) == pytest.approx(best, rel=1e-9)  # now from the cached tree
+    assert checked >= 30
+
+
+def test_one_off_nearest_search_stops_at_the_nearest_target(sakae):
+    g = sakae.graph
+    rng = np.random.default_rng(5)
+    ids = g.ids.tolist()
+    for _ in range(20):
+        s = int(rng.choice(ids))
+        targets = [int(x) for x in rng.choice(ids, size=25, replace=False) if int(x) != s]
+        found = g.nearest(s, targets, cache=False)
+        best = g.tree_to([g.index[t] for t in targets], cache=False)[0][g.index[s]]  # the backward tree
+        if found is None:
+            assert best == math.inf
+            continue
+        target, dist, path = found
+        assert target in targets and path[0] == s and path[-1] == target
+        assert dist == pytest.approx(best, rel=1e-9) and _length(sakae, path) == pytest.approx(dist, rel=1e-9)
+
+
+def test_the_civilian_index_follows_merges_and_deletes():
+    w = worlds.strip_world()
+    assert w.civilian_ids() == []
+    civ = EntityChange(E.CIVILIAN, 77, (Property.of(P.POSITION, 1), Property.of(P.HP, 9000)))
+    w.merge(ChangeSet(changes=(civ,)))
+    assert w.civilian_ids() == [77] and w.to_fireview([worlds.BRIGADE]).civilian_ids.tolist() == [77]
+    w.merge(ChangeSet(changes=(), deletes=(77,)))
+    assert w.civilian_ids() == [] and w.to_fireview([worlds.BRIGADE]).civilian_ids.tolist() == []
+
+
+def test_the_rest_strategy_rests_every_step_even_with_a_fire_in_reach_and_an_empty_tank():
+    w = worlds.strip_world(water=0)
+    w.merge(ChangeSet(changes=(EntityChange(E.BUILDING, 101, (Property.of(P.FIERYNESS, 2),)),)))
+    b = Brigade(worlds.BRIGADE, w, make_strategy("rest"))
+    assert b.decide(2) is None  # before ignoreuntil, like every strategy
+    assert [b.decide(t) for t in (3, 4, 5)] == [Rest("rest strategy")] * 3
+    assert b.stats.commands == {"Rest": 3} and not b.refilling
+
+
+def test_the_team_replay_times_twelve_brigades_per_step():
+    timing = time_team_steps(TEAM, lambda: make_strategy("extinguish_nearest_to_me"), max_steps=12)
+    assert timing is not None and timing.brigades == 12 and timing.steps == 12
+    assert 0 < timing.p50_ms <= timing.p99_ms <= timing.max_ms
+    assert timing.bare_p99_ms > 0 and timing.ratio_p99 > 1  # decoding, merging and deciding cost more than parsing
