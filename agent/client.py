@@ -19,6 +19,7 @@ import logging
 import signal
 import threading
 import time as _time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,6 +111,29 @@ class _End(Exception):
         self.detail = detail
 
 
+class _ArrivalProtocol(asyncio.StreamReaderProtocol):
+    """A stream protocol that notes when each chunk of bytes arrived (the event loop hands them over as soon
+    as it is free, which is well before a brigade task busy behind its mates gets to read them)."""
+
+    def __init__(self, reader: asyncio.StreamReader) -> None:
+        super().__init__(reader)
+        self.received = 0
+        self.arrivals: deque[tuple[int, float]] = deque()  # (stream offset after the chunk, perf_counter)
+
+    def data_received(self, data: bytes) -> None:
+        self.received += len(data)
+        self.arrivals.append((self.received, _time.perf_counter()))
+        super().data_received(data)
+
+
+async def _open(host: str, port: int) -> tuple[asyncio.StreamReader, asyncio.StreamWriter]:
+    """`asyncio.open_connection` with an `_ArrivalProtocol`."""
+    loop = asyncio.get_running_loop()
+    reader = asyncio.StreamReader(limit=2**16, loop=loop)
+    transport, protocol = await loop.create_connection(lambda: _ArrivalProtocol(reader), host, port)
+    return reader, asyncio.StreamWriter(transport, protocol, reader, loop)
+
+
 class _Connection:
     """Framed message I/O over one asyncio stream pair, with optional trace recording."""
 
@@ -117,9 +141,21 @@ class _Connection:
         self.reader = reader
         self.writer = writer
         self.decoder = FrameDecoder()
-        self.pending: list[bytes] = []
+        self.pending: list[tuple[bytes, float]] = []  # (payload, when its last byte arrived)
         self.recorder = recorder
         self.closed = False
+        protocol = writer.transport.get_protocol() if hasattr(writer, "transport") else None
+        self._arrivals = getattr(protocol, "arrivals", None)
+        self._frame_end = 0  # stream offset after the last frame decoded
+        self.arrived = 0.0  # when the last message `receive` returned had arrived
+
+    def _arrival_of(self, frame_end: int, read_at: float) -> float:
+        arrivals = self._arrivals
+        if not arrivals:
+            return read_at
+        while len(arrivals) > 1 and arrivals[0][0] < frame_end:
+            arrivals.popleft()
+        return min(arrivals[0][1], read_at)
 
     async def send(self, message: Any) -> None:
         frame = encode_frame(m.encode_message(message))
@@ -149,11 +185,15 @@ class _Connection:
                 except ProtocolError as exc:
                     raise _End("protocol-error", str(exc)) from None
                 raise _End("eof", "the kernel closed the connection")
+            read_at = _time.perf_counter()
             try:
-                self.pending.extend(self.decoder.feed(chunk))
+                payloads = self.decoder.feed(chunk)
             except ProtocolError as exc:
                 raise _End("protocol-error", str(exc)) from None
-        payload = self.pending.pop(0)
+            for payload in payloads:
+                self._frame_end += len(payload) + 4  # the 4-byte length prefix
+                self.pending.append((payload, self._arrival_of(self._frame_end, read_at)))
+        payload, self.arrived = self.pending.pop(0)
         if self.recorder is not None:
             self.recorder.write_frame("to_agent", encode_frame(payload))
         try:
@@ -191,10 +231,10 @@ class _Team:
         self.last_sense: dict[int, float] = {}  # step -> when the team read its last KASense of that step
         self.answered: dict[tuple[int, int], float] = {}  # (brigade, step) -> when its command went out
 
-    def sensed(self, time: int) -> None:
-        """Note a KASense of step `time` read now. The kernel's think time runs from when it has queued every
-        KASense of the step (PROTOCOL.md §4.3): the team's last one of the step is the nearest we see of that."""
-        self.last_sense[time] = _time.perf_counter()
+    def sensed(self, time: int, arrived: float) -> None:
+        """Note a KASense of step `time` that arrived at `arrived`. The kernel's think time runs from when it
+        has queued every KASense of the step (PROTOCOL.md §4.3): the team's last one is the nearest we see."""
+        self.last_sense[time] = max(arrived, self.last_sense.get(time, arrived))
 
     def late_steps(self, brigade: int, think_time_ms: int) -> list[int]:
         """Steps whose command from `brigade` went out more than the think time after the step's last KASense."""
@@ -265,7 +305,7 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if msg.agent_id != brigade.id:
                 log.warning("brigade %d: KASense for agent %d ignored", brigade.id, msg.agent_id)
                 continue
-            team.sensed(int(msg.time))
+            team.sensed(int(msg.time), conn.arrived)
             world.merge_sense(msg)
             result.last_time = t = int(msg.time)
             started = _time.perf_counter()
@@ -386,7 +426,7 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
         result = BrigadeResult(request_id=request_id)
         try:
             async with asyncio.timeout(connect_timeout):
-                reader, writer = await asyncio.open_connection(host, port)
+                reader, writer = await _open(host, port)
         except (TimeoutError, OSError) as exc:
             result.end_reason, result.detail = "connect-failed", f"cannot connect to {host}:{port}: {exc}"
             results.append(result)

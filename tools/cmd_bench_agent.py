@@ -13,6 +13,9 @@ REPO = Path(__file__).resolve().parent.parent
 #: Targets of issue 5: p50 per step on the test-map trace, and the Sakae world build (decoded message → world).
 STEP_P50_TARGET_MS = 0.3
 SAKAE_BUILD_TARGET_MS = 30.0
+#: Issue 17: 12 brigades in one process must answer a Sakae step well inside the 60 ms think time.
+TEAM_STEP_P99_TARGET_MS = 30.0
+TEAM_TRACE = REPO / "tests" / "agent" / "data" / "sakae-team"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,6 +26,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--passes", type=int, default=5, help="passes over each trace (default 5)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me", help="target strategy to decide with")
     p.add_argument("--no-sakae", action="store_true", help="skip the synthesised Sakae world")
+    p.add_argument("--team-trace", type=Path, default=TEAM_TRACE,
+                   help="a recorded team (connect --record DIR) to replay step by step in one world "
+                        "(default: the shipped Sakae fire-era team of 12)")
+    p.add_argument("--team-steps", type=int, metavar="N", help="replay only the team's first N steps (default all)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -61,6 +68,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         paths = None
 
+    team = None
+    if args.team_trace is not None:
+        if not ab.team_traces(args.team_trace):
+            raise UsageError(f"no firebrigade-N.jsonl.gz traces in {args.team_trace}")
+        say(f"replaying the team in {args.team_trace.name}")
+        team = ab.time_team_steps(args.team_trace, lambda: make_strategy(args.strategy), max_steps=args.team_steps)
+
     test_step = next((s for s in steps if s.trace.startswith("test-")), steps[0] if steps else None)
     sakae_build = next((b for b in builds if b.map.startswith("sakae")), None)
     verdict = {
@@ -69,10 +83,13 @@ def run(args: argparse.Namespace) -> int:
         "sakae_build_target_ms": SAKAE_BUILD_TARGET_MS,
         # CPU time: on a loaded machine the wall time of a 20 ms job mostly measures the other processes.
         "sakae_build_ok": bool(sakae_build and sakae_build.build_cpu_ms <= SAKAE_BUILD_TARGET_MS),
+        "team_step_p99_target_ms": TEAM_STEP_P99_TARGET_MS,
+        "team_step_p99_ok": bool(team and team.p99_ms <= TEAM_STEP_P99_TARGET_MS),
     }
     if args.json:
         print(json.dumps({"steps": [s.to_json() for s in steps], "world_builds": [b.to_json() for b in builds],
-                          "team_paths": paths.to_json() if paths else None, **verdict}, indent=2))
+                          "team_paths": paths.to_json() if paths else None,
+                          "team_steps": team.to_json() if team else None, **verdict}, indent=2))
         return 0
     print("per step (decode KASense + merge + FireView + decide + encode), ms:")
     print(f"  {'trace':34} {'steps':>5} {'p50':>7} {'p95':>7} {'parse p50':>9} {'ratio':>6}")
@@ -87,8 +104,14 @@ def run(args: argparse.Namespace) -> int:
     if paths is not None:
         print(f"paths on {paths.map}: {paths.brigades} brigades towards one fire: first {paths.first_ms:.2f} ms "
               f"(builds the tree), then p50 {paths.later_p50_ms:.3f} ms, p95 {paths.later_p95_ms:.3f} ms")
+    if team is not None:
+        print(f"team step on {team.trace}: {team.brigades} brigades, {team.steps} steps, CPU ms p50 {team.p50_ms:.2f} "
+              f"p95 {team.p95_ms:.2f} p99 {team.p99_ms:.2f} max {team.max_ms:.2f} (wall p99 {team.wall_p99_ms:.2f}); "
+              f"bare parse p99 {team.bare_p99_ms:.3f} ms, ratio {team.ratio_p99:.0f}")
     print(f"targets: step p50 <= {STEP_P50_TARGET_MS} ms: {'met' if verdict['step_p50_ok'] else 'MISSED'}; "
-          f"Sakae world build <= {SAKAE_BUILD_TARGET_MS} ms (CPU): {'met' if verdict['sakae_build_ok'] else 'MISSED'}")
+          f"Sakae world build <= {SAKAE_BUILD_TARGET_MS} ms (CPU): {'met' if verdict['sakae_build_ok'] else 'MISSED'}; "
+          f"Sakae team step p99 <= {TEAM_STEP_P99_TARGET_MS} ms (CPU): "
+          f"{'met' if verdict['team_step_p99_ok'] else 'MISSED'}")
     return 0
 
 

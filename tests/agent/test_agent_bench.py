@@ -13,8 +13,12 @@ from tools.cli import main
 
 
 def test_bench_agent_json(traces_dir, capsys):
-    assert main(["bench", "agent", "--traces", str(traces_dir), "--passes", "1", "--no-sakae", "--json"]) == 0
+    assert main(["bench", "agent", "--traces", str(traces_dir), "--passes", "1", "--no-sakae", "--team-steps", "4",
+                 "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
+    team = out["team_steps"]  # the shipped Sakae team of 12, replayed in one world
+    assert team["brigades"] == 12 and team["steps"] == 4 and team["p99_ms"] > 0
+    assert out["team_step_p99_target_ms"] == 30.0 and isinstance(out["team_step_p99_ok"], bool)
     names = {s["trace"] for s in out["steps"]}
     assert names == {"test-firebrigade-1.jsonl.gz", "testfire-firebrigade-1.jsonl.gz"}
     for s in out["steps"]:
