@@ -248,3 +248,80 @@ def _missed_steps(path: Path) -> MissedSteps:
     return MissedSteps(think_time_ms=int(think) if think and think.isdigit() else None,
                        ignore_until=int(config.get("kernel.agents.ignoreuntil", "0") or 0),
                        brigade_steps=sum(counted.values()), missed=missed, steps_by_brigade=counted)
+
+
+def trim_for_missed_steps(src: Path, dst: Path) -> Path:
+    """A small copy of a game log holding only what `missed_steps` reads, to keep a run's evidence (test data).
+
+    Kept: the config's think time and ignoreuntil, the fire brigades of the initial world (HP, buriedness),
+    each perception's time and agent, each kept command's type, sender and time, and the brigades' HP and
+    buriedness updates. Written at the wire level: the project's schema holds the live protocol only.
+    """
+    from protocol._wire import length_delimited, varint
+
+    keep_config = ("kernel.agents.think-time", "kernel.agents.ignoreuntil")
+    vital = (PropertyURN.HP, PropertyURN.BURIEDNESS)
+    brigades: set[int] = set()
+    out = bytearray()
+
+    def field(number: int, body: bytes) -> bytes:
+        return length_delimited(varint(number << 3 | 2), body)
+
+    def only_vital(entity: object) -> None:
+        props = [p for p in entity.properties if p.urn in vital]
+        del entity.properties[:]
+        entity.properties.extend(props)
+
+    for number, payload in records(src):
+        parts = list(iter_fields(payload, 0, len(payload)))
+        if number == _CONFIG:
+            body = b""
+            for f, _wt, s, e in parts:
+                if f == 1:
+                    cfg = schema.ConfigProto.FromString(payload[s:e])
+                    for key in [k for k in cfg.data if k not in keep_config]:
+                        del cfg.data[key]
+                    body += field(1, cfg.SerializeToString())
+        elif number == _INITIAL_CONDITIONS:
+            body = b""
+            for f, _wt, s, e in parts:
+                ent = schema.EntityProto.FromString(payload[s:e])
+                if f == 1 and ent.urn == EntityURN.FIRE_BRIGADE:
+                    brigades.add(ent.entityID)
+                    only_vital(ent)
+                    body += field(1, ent.SerializeToString())
+        elif number == _PERCEPTION:
+            body = b"".join(payload[s0:e] for f, _wt, s0, e in _spans_with_tags(payload) if f in (1, 2))
+        elif number == _COMMANDS:
+            body = b"".join(payload[s0:e] for f, _wt, s0, e in _spans_with_tags(payload) if f == 1)
+            for f, _wt, s, e in parts:
+                if f == 2:
+                    cmd = schema.MessageProto.FromString(payload[s:e])
+                    for key in [k for k in cmd.components if k not in (_AGENT_ID, _TIME)]:
+                        del cmd.components[key]
+                    body += field(2, cmd.SerializeToString())
+        elif number == _UPDATE:
+            body = b"".join(payload[s0:e] for f, _wt, s0, e in _spans_with_tags(payload) if f == 1)
+            for f, _wt, s, e in parts:
+                if f == 2:
+                    cs = schema.ChangeSetProto.FromString(payload[s:e])
+                    kept = [c for c in cs.changes if c.entityID in brigades]
+                    for c in kept:
+                        only_vital(c)
+                    small = schema.ChangeSetProto()
+                    small.changes.extend(kept)
+                    body += field(2, small.SerializeToString())
+        else:
+            body = payload
+        rec = field(number, body)
+        out += len(rec).to_bytes(4, "big") + rec
+    dst.write_bytes(lzma.compress(bytes(out), format=lzma.FORMAT_ALONE))
+    return dst
+
+
+def _spans_with_tags(buf: bytes) -> Iterator[tuple[int, int, int, int]]:
+    """Like `iter_fields`, but each span starts at the field's tag: the field's bytes as they stand."""
+    pos = 0
+    for number, wt, _start, e in iter_fields(buf, 0, len(buf)):
+        yield number, wt, pos, e
+        pos = e
