@@ -415,8 +415,9 @@ class KernelHandle:
                            f"to connect {n} agents", logs[c.name], may_exit=True)
             progress(f"{n} {c.name} agents connected")
         self._startup_s = time.monotonic() - self._started
+        connected_s = time.monotonic() - listening
         self._check_joined_in_time()
-        record_startup(self.plan.map_source.name, time.monotonic() - listening)
+        record_startup(self.plan.map_source.name, connected_s)  # only a valid start-up is a measurement
 
     def expected_joins(self) -> list[Expected]:
         """What must have joined before step 1: every simulator, and each civilian slot's agent."""

@@ -110,7 +110,8 @@ def all_joined(joins: Iterable[Join], expected: Iterable[Expected]) -> bool:
 def raise_if_late(problems: list[str], connect_time_ms: int | None = None) -> None:
     """The one message of an invalid start-up: `StartupError`, one line naming each late component."""
     if problems:
-        hint = f" (--connect-time {connect_time_ms} ms is too short)" if connect_time_ms is not None else ""
+        hint = (f" (--connect-time {connect_time_ms} ms is too short)" if connect_time_ms is not None
+                else " (the kernel's connect time ran out first)")
         raise StartupError("invalid run: the kernel started stepping before every component joined: "
                            + "; ".join(problems) + hint)
 
