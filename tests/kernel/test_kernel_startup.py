@@ -43,10 +43,10 @@ def test_the_recorded_connect_time_1000_run_fails_with_one_line_naming_component
         check_startup(lines, _expected(5), connect_time_ms=1000)
     text = str(err.value)
     assert "\n" not in text
-    # What that kernel log says: fire joined during step 134, collapse 131, misc 128, the civilians 131-134.
+    # What that kernel log says: fire joined during step 134, collapse 131, misc 128, the civilians 126-134.
     assert "fire simulator joined at step 134" in text
     assert "collapse simulator joined at step 131" in text and "misc simulator joined at step 128" in text
-    assert "5 of 5 civilian agents joined at steps 131-134" in text
+    assert "5 of 5 civilian agents joined at steps 126-134" in text
     assert "--connect-time 1000 ms is too short" in text
 
 
@@ -93,3 +93,23 @@ def test_an_unreadable_startup_file_refuses_nothing(tmp_path):
     check_connect_time("test", 10, f)
     f.write_text(json.dumps({"test": "slow"}))
     assert measured_startups(f) == {}
+
+
+def test_the_last_agents_acknowledge_after_timestep_1_is_no_late_join():
+    """The kernel starts once every agent slot is taken and logs the last acknowledge after `Timestep 1`
+    (seen live); a simulator, though, counts only from its acknowledge."""
+    lines = [
+        "INFO kernel : Simulator 'Ignition simulator' id 1 (TCPConnection: local port 1, endpoint = /127.0.0.1:2 "
+        "request ID 1) connected",
+        "INFO kernel : Agent 'firebrigade.agent' id 77 (TCPConnection: local port 1, endpoint = /127.0.0.1:3 "
+        "request ID 4) connected",
+        "INFO kernel : Timestep 1",
+        "INFO kernel : Agent 77 (TCPConnection: local port 1, endpoint = /127.0.0.1:3 request ID 4) acknowledged",
+        "INFO kernel : Timestep 2",
+        "INFO kernel : Simulator 1 (TCPConnection: local port 1, endpoint = /127.0.0.1:2 request ID 1) acknowledged",
+    ]
+    joins = read_joins(lines)
+    assert [(j.kind, j.name, j.step) for j in joins] == [("agent", "firebrigade.agent", 0),
+                                                          ("simulator", "Ignition simulator", 2)]
+    assert startup_problems(joins, [Expected("ignition simulator", "simulator", "Ignition simulator")]) == [
+        "ignition simulator joined at step 2"]

@@ -5,8 +5,10 @@ The kernel starts stepping once every expected agent and simulator connected, or
 without its fire simulator or civilians, and such a run looks normal from outside (the launcher still sees
 each component's "success"). The kernel's log says what happened: it logs ``Timestep N`` when step N
 starts, ``Simulator 'NAME' id K … connected`` / ``Simulator K … acknowledged`` and ``Agent 'CLASS' id K …
-connected`` / ``Agent K … acknowledged`` as components join. A component counts as joined when its
-acknowledge is logged (only then does the kernel add it), at the step running then (0: before step 1).
+connected`` / ``Agent K … acknowledged`` as components join. A simulator counts as joined at its
+acknowledge (only then does the kernel send it commands and fetch its updates); an agent at its connect
+(the kernel starts stepping as soon as every agent slot is taken, and logs the last acknowledge after
+``Timestep 1``). The step is the one running then (0: before step 1).
 
 The start-up the launcher measured (kernel listening until the last simulator and civilian connected) is
 kept per map in a small JSON file, so a ``--connect-time`` shorter than that can be refused before a run.
@@ -58,10 +60,14 @@ def read_joins(lines: Iterable[str]) -> list[Join]:
         if m := _STEP_STARTED.match(line):
             step = int(m.group(1))
         elif m := _CONNECTED.match(line):
-            names[(m.group(1).lower(), int(m.group(3)))] = m.group(2)
-        elif m := _ACKNOWLEDGED.match(line):
-            kind, ident = m.group(1).lower(), int(m.group(2))
-            joins.append(Join(kind, names.get((kind, ident), "?"), ident, step))
+            kind, name, ident = m.group(1).lower(), m.group(2), int(m.group(3))
+            if kind == "agent":  # the kernel starts once every agent slot is taken, before the last acknowledge
+                joins.append(Join(kind, name, ident, step))
+            else:
+                names[(kind, ident)] = name
+        elif (m := _ACKNOWLEDGED.match(line)) and m.group(1) == "Simulator":
+            ident = int(m.group(2))  # a simulator counts from its acknowledge: only then is it sent commands
+            joins.append(Join("simulator", names.get(("simulator", ident), "?"), ident, step))
     return joins
 
 
