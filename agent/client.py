@@ -48,6 +48,7 @@ EXIT_CODES: dict[str, int] = {
     "protocol-error": 6,  # a malformed frame or message from the kernel
     "connect-failed": 7,  # nobody listening / handshake never completed
     "agent-error": 8,  # a bug in this agent ended a brigade (logged with its traceback)
+    "decision-error": 9,  # the decision code raised on some steps (those steps rested; logged): not a clean run
 }
 
 
@@ -87,10 +88,16 @@ class RunSummary:
     def connected(self) -> int:
         return sum(1 for b in self.brigades if b.agent_id is not None)
 
+    @property
+    def decision_errors(self) -> int:
+        """Steps on which a brigade's decision code raised (the brigade rested instead)."""
+        return sum(b.decision_errors for b in self.brigades)
+
     def to_json(self) -> dict:
         return {
             "connected": self.connected, "refused": self.refused, "reason": self.reason,
             "exit_code": self.exit_code, "steps": self.steps, "extinguish_sent": self.extinguish_sent,
+            "decision_errors": self.decision_errors,
             "reward_sum": self.reward_sum, "seconds": round(self.seconds, 3),
             "brigades": [b.to_json() for b in self.brigades],
         }
@@ -411,6 +418,11 @@ def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, s
         reason = f"no brigade connected: {last.detail}"
     else:
         code, reason = 1, "nothing attempted"
+    errors = sum(r.decision_errors for r in results)
+    if errors:  # the run went on, but it is not the policy's play: say so and do not exit 0
+        hit = sum(1 for r in results if r.decision_errors)
+        reason += f"; {errors} decision error(s) in {hit} brigade(s), those steps rested (see the log)"
+        code = max(code, EXIT_CODES["decision-error"])
     return RunSummary(
         brigades=results, refused=refused, reason=reason, exit_code=code, steps=len(team.times),
         extinguish_sent=sum(r.commands.get("Extinguish", 0) for r in results),

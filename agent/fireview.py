@@ -18,6 +18,8 @@ import numpy as np
 # Fieryness codes (PROTOCOL.md §5.6). "On fire" is HEATING, BURNING or INFERNO.
 UNBURNT, HEATING, BURNING, INFERNO = 0, 1, 2, 3
 WATER_DAMAGE, MINOR_DAMAGE, MODERATE_DAMAGE, SEVERE_DAMAGE, BURNT_OUT = 4, 5, 6, 7, 8
+# Short names of the codes 0-8, for column headers and labels.
+FIERYNESS_NAMES = ("unburnt", "heating", "burning", "inferno", "watered", "minor", "moderate", "severe", "burnt out")
 #: Refuge fieryness codes at which the fire simulator refuses to refill (PROTOCOL.md §5.2).
 REFUGE_NO_REFILL_FIERYNESS = frozenset((INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE))
 

@@ -1,7 +1,7 @@
 """Loader for RCRS maps: `map/map.gml` + `map/scenario.xml` -> `City` (SIMULATION.md §6).
 
-`load_map(map_dir)` accepts an RCRS map directory (holding `map/map.gml`) or the `map/` folder itself, and an
-optional explicit scenario file. It converts the GML the way the kernel's GIS does:
+`load_map(map_dir)` accepts an RCRS map directory (holding `map/map.gml`, or `map/map.gml.xz` as the package ships
+its maps) or the `map/` folder itself, and an optional explicit scenario file. It converts the GML the way the kernel's GIS does:
 
 - node coordinates are metres; ``x_mm = (x_m − min_x_m)·1000`` truncated to whole mm, the minimum taken
   over all nodes (likewise y);
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import lzma
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,25 +69,32 @@ def _q(ns: str, tag: str) -> str:
     return f"{{{ns}}}{tag}"
 
 
+GML_NAMES = ("map.gml", "map.gml.xz")  # plain, or xz-compressed as the package ships its maps
+
+
 def _parse_xml(path: Path) -> ET.Element:
     if not path.is_file():
         raise MapError(f"{path}: file not found")
     try:
+        if path.suffix == ".xz":
+            with lzma.open(path) as fh:
+                return ET.parse(fh).getroot()
         return ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise MapError(f"{path}: not well-formed XML ({exc})") from None
-    except OSError as exc:
+    except (OSError, lzma.LZMAError, EOFError) as exc:
         raise MapError(f"{path}: cannot read ({exc})") from None
 
 
 def resolve_map_files(map_dir: str | Path, scenario: str | Path | None = None) -> tuple[Path, Path]:
-    """(map.gml, scenario.xml) of a map directory or of its `map/` folder."""
+    """(map.gml or map.gml.xz, scenario.xml) of a map directory or of its `map/` folder."""
     d = Path(map_dir)
     if not d.exists():
         raise MapError(f"{d}: map directory not found")
     for folder in (d / "map", d):
-        if (folder / "map.gml").is_file():
-            return folder / "map.gml", Path(scenario) if scenario is not None else folder / "scenario.xml"
+        for name in GML_NAMES:
+            if (folder / name).is_file():
+                return folder / name, Path(scenario) if scenario is not None else folder / "scenario.xml"
     raise MapError(f"{d}: no map.gml (looked in {d / 'map'} and {d})")
 
 

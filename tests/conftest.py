@@ -1,36 +1,24 @@
-"""Shared test fixtures: where the project's shared data (traces, maps, specs) lives."""
+"""Shared test fixtures: where the test data (recorded traces, maps) lives.
+
+Both come with the package (`tools.datapaths`: `protocol/data/traces`, `sim_lite/data/maps`), so the tests need
+nothing beside the checkout.
+"""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
-
-
-def shared_dir() -> Path:
-    """`../shared` beside the checkout, or FIREBRIGADE_SHARED."""
-    return Path(os.environ.get("FIREBRIGADE_SHARED", REPO.parent / "shared")).resolve()
+from tools import datapaths
 
 
 @pytest.fixture(scope="session")
-def shared() -> Path:
-    path = shared_dir()
-    if not (path / "traces").is_dir():
-        # In CI the shared data must be there: a silent skip would hide every trace and map test.
-        if os.environ.get("CI"):
-            pytest.fail(f"shared data not found at {path} (set FIREBRIGADE_SHARED)")
-        pytest.skip(f"shared data not found at {path} (set FIREBRIGADE_SHARED)")
-    return path
+def traces_dir() -> Path:
+    return datapaths.traces_dir()
 
 
 @pytest.fixture(scope="session")
-def traces_dir(shared: Path) -> Path:
-    return shared / "traces"
-
-
-@pytest.fixture(scope="session")
-def maps_dir(shared: Path) -> Path:
-    return shared / "maps"
+def maps_dir() -> Path:
+    """The shipped maps folder: test/, sakae/, sakae-fire-era/."""
+    return datapaths.shipped_maps_dir()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Callable
@@ -37,6 +38,17 @@ def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.
         raise UsageError(str(exc)) from None
 
 
+def port_number(text: str) -> int:
+    """argparse type of every `--port` option: a TCP port 0..65535 (0: any free port where that makes sense)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port number, got {text!r}") from None
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is 0..65535, got {n}")
+    return n
+
+
 def brigade_count(text: str) -> int | str:
     """argparse type of every `--brigades` option: a positive count, or 'all' (every free slot)."""
     if text == "all":
@@ -50,6 +62,13 @@ def brigade_count(text: str) -> int | str:
     return n
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad options are one line on stderr (what was wrong, and where to look), exit code 2."""
+
+    def error(self, message: str):  # noqa: ANN201 - argparse's signature
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 @dataclass
 class _Group:
     parser: argparse.ArgumentParser
@@ -59,11 +78,12 @@ class _Group:
 
 class CommandLine:
     def __init__(self) -> None:
-        self.parser = argparse.ArgumentParser(
+        self.parser = _Parser(
             prog="firebrigade",
             description="Learning fire brigade for the RoboCup Rescue Simulation server.",
         )
-        self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND"))
+        self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND",
+                                                                     parser_class=_Parser))
         self._flag_aliases: list[tuple[str, str, str]] = []
 
     def command(self, name: str, *, help: str, add_arguments: AddArguments | None, run: Run) -> None:
@@ -73,7 +93,8 @@ class CommandLine:
         for g in groups:
             if g not in node.children:
                 p = node.sub.add_parser(g, help=f"{g} commands")
-                node.children[g] = _Group(p, p.add_subparsers(dest=f"{g}_command", metavar="COMMAND"))
+                node.children[g] = _Group(p, p.add_subparsers(dest=f"{g}_command", metavar="COMMAND",
+                                                              parser_class=_Parser))
             node = node.children[g]
         p = node.sub.add_parser(leaf, help=help, description=help)
         if add_arguments is not None:
@@ -126,6 +147,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("firebrigade: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `firebrigade ... | head`: the reader left; nothing to report
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - so the interpreter's final flush stays quiet
+        except OSError:
+            pass
+        return 141
     return int(code or 0)
 
 

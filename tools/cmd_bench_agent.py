@@ -9,17 +9,16 @@ from pathlib import Path
 
 from tools.cli import UsageError
 
-REPO = Path(__file__).resolve().parent.parent
 #: Targets of issue 5: p50 per step on the test-map trace, and the Sakae world build (decoded message → world).
 STEP_P50_TARGET_MS = 0.3
 SAKAE_BUILD_TARGET_MS = 30.0
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--traces", type=Path, default=REPO.parent / "shared" / "traces",
-                   help="folder of rcrs-trace/1 files (default ../shared/traces)")
-    p.add_argument("--maps", type=Path, default=REPO.parent / "shared" / "maps",
-                   help="folder holding sakae/ and sakae-fire-era/ (default ../shared/maps)")
+    p.add_argument("--traces", type=Path, default=None,
+                   help="folder of rcrs-trace/1 files (default: the recorded traces the package ships)")
+    p.add_argument("--maps", type=Path, default=None,
+                   help="folder holding sakae/ and sakae-fire-era/ (default: the shipped maps)")
     p.add_argument("--passes", type=int, default=5, help="passes over each trace (default 5)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me", help="target strategy to decide with")
     p.add_argument("--no-sakae", action="store_true", help="skip the synthesised Sakae world")
@@ -31,7 +30,10 @@ def run(args: argparse.Namespace) -> int:
 
     from agent.decision.strategies import STRATEGY_NAMES, make_strategy
     from tools import agent_bench as ab
+    from tools import datapaths
 
+    if args.traces is None:
+        args.traces = datapaths.traces_dir()
     if args.strategy not in STRATEGY_NAMES or args.strategy == "random":
         raise UsageError(f"strategy must be one of {', '.join(n for n in STRATEGY_NAMES if n != 'random')}")
     if not args.traces.is_dir():
@@ -50,9 +52,10 @@ def run(args: argparse.Namespace) -> int:
             ok_payload, _ = ab._kernel_payloads(path)
             builds.append(ab.time_world_build(path.name.split("-")[0] + " (trace)", ok_payload))
     if not args.no_sakae:
-        sakae = args.maps / "sakae"
-        scenario = args.maps / "sakae-fire-era" / "map" / "scenario.xml"
-        if not (sakae / "map" / "map.gml").is_file():
+        maps = args.maps if args.maps is not None else datapaths.shipped_maps_dir()
+        sakae = maps / "sakae"
+        scenario = maps / "sakae-fire-era" / "map" / "scenario.xml"
+        if not datapaths.is_map_dir(sakae):
             raise UsageError(f"no Sakae map at {sakae} (or pass --no-sakae)")
         say("synthesising a Sakae KAConnectOK from the GML map")
         payload = ab.synthesise_connect_ok(sakae, scenario if scenario.is_file() else None)

@@ -1,7 +1,7 @@
 """`firebrigade bench decision`: cost of one decision (features + state + greedy action + target).
 
-The map is Sakae (626 buildings) loaded with `sim_lite.gml`, or a synthetic 626-building city when the map
-is not available (or with --synthetic). Fires and civilians are drawn from a seeded Generator at several
+The map is Sakae (626 buildings, shipped with the package) loaded with `sim_lite.gml`, another map with
+--map, or a synthetic 626-building city with --synthetic. Fires and civilians are drawn from a seeded Generator at several
 fire sizes. Each figure is the median over rounds of the mean CPU time per call (wall time beside it); the
 baseline, one numpy argmin over all buildings' squared distances to the brigade, is timed in the same rounds,
 interleaved, so the ratio is a like-for-like figure on whatever machine runs it. Target: a decision <= 1 ms.
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -28,16 +27,16 @@ from tools.cli import UsageError
 
 HELP = "time one decision (features + state + greedy action) on a Sakae-sized view; target <= 1 ms"
 TARGET_US = 1000.0
-REPO = Path(__file__).resolve().parent.parent
 
 
 def default_map_dir() -> Path:
-    shared = Path(os.environ.get("FIREBRIGADE_SHARED", REPO.parent / "shared"))
-    return shared / "maps" / "sakae"
+    from tools.datapaths import find_map
+
+    return find_map("sakae")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--map", type=Path, default=None, help="RCRS map directory (default ../shared/maps/sakae)")
+    p.add_argument("--map", type=Path, default=None, help="RCRS map directory or map name (default: the shipped Sakae map)")
     p.add_argument("--synthetic", action="store_true", help="use a synthetic 626-building city instead of a map")
     p.add_argument("--fires", default="0.01,0.1,0.5,1.0",
                    help="comma-separated fractions of buildings on fire, one scenario each (default 0.01,0.1,0.5,1.0)")
@@ -66,21 +65,15 @@ def synthetic_static(n: int, rng: np.random.Generator) -> MapStatic:
 def load_static(args: argparse.Namespace, rng: np.random.Generator) -> tuple[MapStatic, str]:
     if args.synthetic:
         return synthetic_static(626, rng), "synthetic-626"
-    map_dir = args.map or default_map_dir()
+    # The map is shipped with the package: a map that does not load is an error, never a silent synthetic city.
+    from sim_lite.gml import MapError, load_map
+    from tools.datapaths import DataNotFoundError, find_map
+
     try:
-        from sim_lite.gml import MapError, load_map
-    except ImportError as exc:
-        if args.map is not None:
-            raise UsageError(f"cannot load {map_dir}: sim_lite.gml unavailable ({exc})") from None
-        print(f"bench decision: sim_lite.gml unavailable ({exc}); using a synthetic city", file=sys.stderr)
-        return synthetic_static(626, rng), "synthetic-626"
-    try:
+        map_dir = find_map(args.map) if args.map is not None else default_map_dir()
         city = load_map(map_dir)
-    except (MapError, OSError) as exc:
-        if args.map is not None:
-            raise UsageError(f"cannot load map {map_dir}: {exc}") from None
-        print(f"bench decision: {exc}; using a synthetic city", file=sys.stderr)
-        return synthetic_static(626, rng), "synthetic-626"
+    except (DataNotFoundError, MapError, OSError) as exc:
+        raise UsageError(f"cannot load map {args.map or 'sakae'}: {exc}") from None
     return city.map_static(), city.name
 
 

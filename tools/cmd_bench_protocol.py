@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import sys
 import time
@@ -28,17 +27,18 @@ from tools.cmd_trace import trace_files
 
 HELP = "time our decode of KA_CONNECT_OK / KA_SENSE vs protobuf parse + one field walk; target <= 2x"
 TARGET_RATIO = 2.0
-REPO = Path(__file__).resolve().parent.parent
 KINDS = {"KA_CONNECT_OK": MessageURN.KA_CONNECT_OK, "KA_SENSE": MessageURN.KA_SENSE}
 
 
 def default_traces() -> Path:
-    return Path(os.environ.get("FIREBRIGADE_SHARED", REPO.parent / "shared")) / "traces"
+    from tools.datapaths import traces_dir
+
+    return traces_dir()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("traces", nargs="*", type=Path,
-                   help="trace files or directories (default ../shared/traces)")
+                   help="trace files or directories (default: the recorded traces the package ships)")
     p.add_argument("--rounds", type=int, default=9, help="timing rounds (default 9)")
     p.add_argument("--max-frames", type=int, default=2000,
                    help="at most this many frames of each kind, spread over the traces (default 2000)")

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -37,7 +36,7 @@ TARGET_TEST_EPISODE_S = 0.1
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--maps", help="maps folder holding test/, sakae/, sakae-fire-era/ (default ../shared/maps)")
+    p.add_argument("--maps", help="maps folder holding test/, sakae/, sakae-fire-era/ (default: the shipped maps)")
     p.add_argument("--steps", type=int, default=300, help="steps per run (default 300)")
     p.add_argument("--repeat", type=int, default=5, help="runs per case, the best is kept (default 5)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -126,8 +125,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.steps < 1 or args.repeat < 1:
         raise UsageError("--steps and --repeat must be at least 1")
-    shared = os.environ.get("FIREBRIGADE_SHARED") or Path(__file__).resolve().parent.parent.parent / "shared"
-    maps = Path(args.maps) if args.maps else Path(shared) / "maps"
+    from tools.datapaths import shipped_maps_dir
+
+    maps = Path(args.maps) if args.maps else shipped_maps_dir()
     steps, repeat = args.steps, args.repeat
 
     def say(msg: str) -> None:

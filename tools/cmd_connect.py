@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError, brigade_count, load_qtable
+from tools.cli import UsageError, brigade_count, load_qtable, port_number
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="kernel host (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=27931, help="kernel agent port (default 27931)")
+    p.add_argument("--port", type=port_number, default=27931, help="kernel agent port (default 27931)")
     p.add_argument("--brigades", type=brigade_count, default="all",
                    help="how many fire brigades to connect, or 'all' for every free slot (default all)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me",
@@ -60,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
                                 stall_timeout=args.stall_timeout, on_event=say)
     saved = None
     if args.learn and table is not None and summary.steps > 0:
-        saved = str(table.save(args.qtable))
+        if summary.decision_errors:  # steps the policy did not play are no lesson: keep the old table
+            say(f"Q-table not saved: {summary.decision_errors} decision error(s)")
+        else:
+            saved = str(table.save(args.qtable))
     if args.json:
         out = summary.to_json()
         out["qtable_saved"] = saved
@@ -68,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"{summary.reason}")
         print(f"brigades {summary.connected}, steps {summary.steps}, extinguish commands "
-              f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, {summary.seconds:.1f} s")
+              f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, decision errors "
+              f"{summary.decision_errors}, {summary.seconds:.1f} s")
         if saved:
             print(f"Q-table saved to {saved}")
     return summary.exit_code

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
-from tools import evaluation
+from tools import datapaths, evaluation
 from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
@@ -38,9 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--first-seed", type=int, default=0,
                    help="index of the first case (default 0); cases are numbered per scenario, disjoint sets "
                         "of indices give disjoint held-out cities")
-    p.add_argument("--map", type=Path, action="append", default=[], metavar="DIR",
-                   help="also evaluate on this RCRS map directory (scenarios <dirname>-3fires, -4fires); repeatable")
-    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
+    p.add_argument("--map", action="append", default=[], metavar="DIR",
+                   help="also evaluate on this RCRS map directory or map name (scenarios <name>-3fires, -4fires); repeatable")
+    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default: the maps the package ships)")
     p.add_argument("--brigades", type=int, default=2, help="fire brigades per case (default 2)")
     p.add_argument("--png-dir", type=Path, metavar="DIR",
                    help="end-of-run city pictures per scenario and strategy (first seed), and score bars")
@@ -56,9 +56,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--seeds must be ≥ 1 and --first-seed ≥ 0")
     if args.brigades < 1:
         raise UsageError("--brigades must be ≥ 1")
-    for d in args.map:
-        if not (d / "map" / "map.gml").is_file() and not (d / "map.gml").is_file():
-            raise UsageError(f"--map {d}: no map/map.gml there (an RCRS map directory holds map/ and config/)")
+    try:
+        args.map = [datapaths.find_map(d) for d in args.map]
+    except datapaths.DataNotFoundError as exc:
+        raise UsageError(f"--map: {exc}") from None
     table = None
     if not args.no_qtable:
         table = load_qtable(args.qtable or default_qtable())

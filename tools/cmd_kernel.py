@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError
+from tools.cli import UsageError, port_number
 
 KERNEL_HELP = ("Start an rcrs-server kernel (fire-era profile) headless with all simulators and the sample "
                "civilians, print the agent port, follow the run and report the legacy score.")
@@ -28,7 +28,7 @@ def _add_kernel_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", choices=("fire-era", "head"), default="fire-era",
                    help="fire-era: legacy score, ignitions, fast steps (default); head: the map's config as shipped")
     p.add_argument("--think-time", type=int, metavar="MS", help="longest agent think time per step (ms)")
-    p.add_argument("--port", type=int, help="agent port (default: a free even port with port+1 free)")
+    p.add_argument("--port", type=port_number, help="agent port (default: a free even port with port+1 free)")
     p.add_argument("--timesteps", type=int, default=300, help="steps to run (default 300)")
     p.add_argument("--run-dir", help="where config, scenario and logs go (default: a new temporary directory)")
     p.add_argument("--seed", type=int, help="the kernel's random.seed (ignitions, GIS floors/codes)")

@@ -8,12 +8,12 @@ import json
 import sys
 from pathlib import Path
 
-from tools.cli import UsageError
+from tools.cli import UsageError, port_number
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", type=Path, help="an rcrs-trace/1 file of a fire-brigade connection")
-    p.add_argument("--port", type=int, default=27931, help="port to listen on, 127.0.0.1 (0: any free port)")
+    p.add_argument("--port", type=port_number, default=27931, help="port to listen on, 127.0.0.1 (0: any free port)")
     p.add_argument("--think-time", type=float, default=None,
                    help="seconds to wait for each step's action (default: the trace's think time)")
     p.add_argument("--idle-timeout", type=float, default=10.0,

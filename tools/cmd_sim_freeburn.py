@@ -1,7 +1,9 @@
 """`firebrigade sim freeburn`: let fires burn unfought on a map and count buildings per fieryness code.
 
 Per seed (which drives both the ray sampling of the radiation weights and the burn noise) it prints the
-number of buildings at fieryness 0–8 at each checkpoint; `--json` prints one object
+number of buildings at each fieryness code (0 unburnt … 8 burnt out, one named column each) at each checkpoint.
+Defaults: the shipped test map lit where its fire scenario lights it (`tools.datapaths.fire_scenario`);
+`firebrigade map info` lists a map's building ids. `--json` prints one object
 ``{"map", "ignite", "steps", "seeds", "counts": {"<seed>": {"<step>": [c0..c8]}}}``.
 """
 
@@ -16,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from agent.fireview import FIERYNESS_NAMES
 from sim_lite.fire import FireModel, FireParams, precompute
 from sim_lite.gml import MapError, load_map
 from tools.cli import UsageError
+from tools.datapaths import DataNotFoundError, find_map, fire_scenario, map_fires
 
 DEFAULT_CHECKPOINTS = (25, 50, 100, 150, 200, 250, 300)
 DEFAULT_RAY_SEED = 1023  # random.seed of the test map; seed k of a run uses ray seed 1023 + k
@@ -35,9 +39,11 @@ def _int_list(text: str, what: str) -> list[int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--map", required=True, help="RCRS map directory (holding map/map.gml) or its map/ folder")
+    p.add_argument("--map", default="test",
+                   help="RCRS map directory (holding map/map.gml) or its map/ folder, or a map name (default test)")
     p.add_argument("--scenario", help="scenario.xml to use instead of the map's own")
-    p.add_argument("--ignite", required=True, help="building id(s) to ignite at the start, comma-separated")
+    p.add_argument("--ignite", help="building id(s) to ignite at the start, comma-separated (default: the fires "
+                                    "of the map's fire scenario; `firebrigade map info` lists the ids)")
     p.add_argument("--steps", type=int, default=300, help="steps to simulate (default 300)")
     p.add_argument(
         "--seeds", type=int, default=1, help="number of seeds: seed k uses ray seed 1023+k (default 1)"
@@ -57,7 +63,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--steps must be at least 1")
     if args.seeds < 1:
         raise UsageError("--seeds must be at least 1")
-    ignite_ids = _int_list(args.ignite, "--ignite")
     checkpoints = (
         _int_list(args.checkpoints, "--checkpoints") if args.checkpoints else list(DEFAULT_CHECKPOINTS)
     )
@@ -66,7 +71,19 @@ def run(args: argparse.Namespace) -> int:
     checkpoints = sorted({c for c in checkpoints if c <= args.steps}) or [args.steps]
 
     try:
-        city = load_map(args.map, args.scenario)
+        map_dir = find_map(args.map)
+    except DataNotFoundError as exc:
+        raise UsageError(f"--map: {exc}") from None
+    if args.ignite:
+        ignite_ids = _int_list(args.ignite, "--ignite")
+    else:
+        fires_from = Path(args.scenario) if args.scenario else fire_scenario(map_dir)
+        ignite_ids = list(map_fires(fires_from)) if fires_from is not None else []
+        if not ignite_ids:
+            raise UsageError(f"--ignite: {map_dir.name} has no fire scenario to take fires from; give building ids "
+                             "(`firebrigade map info` lists them)")
+    try:
+        city = load_map(map_dir, args.scenario)
     except MapError as exc:
         raise UsageError(str(exc)) from None
     known = set(city.building_ids.tolist())
@@ -77,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = Path(args.config) if args.config else None
     if cfg is None:
-        for cand in (Path(args.map) / "config", Path(args.map).parent / "config"):
+        for cand in (map_dir / "config", map_dir.parent / "config"):
             if (cand / "resq-fire.cfg").is_file():
                 cfg = cand
                 break
@@ -113,11 +130,14 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(out))
         return 0
     print(f"map {city.name}: {city.n_buildings} buildings, ignited {','.join(map(str, ignite_ids))}")
-    print("seed  step " + " ".join(f"{c:>5}" for c in range(9)))
+    print("buildings per fieryness code at each checkpoint:")
+    names = [f"{k} {FIERYNESS_NAMES[k]}" for k in range(9)]
+    widths = [max(5, len(n)) for n in names]
+    print("seed  step " + " ".join(f"{n:>{w}}" for n, w in zip(names, widths, strict=True)))
     for seed in seeds:
         for step in checkpoints:
             row = counts[str(seed)][str(step)]
-            print(f"{seed:>4} {step:>5} " + " ".join(f"{v:>5}" for v in row))
+            print(f"{seed:>4} {step:>5} " + " ".join(f"{v:>{w}}" for v, w in zip(row, widths, strict=True)))
     if len(seeds) > 1:
         print("burnt out (code 8) over seeds, min / mean / max:")
         for step in checkpoints:

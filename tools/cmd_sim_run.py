@@ -4,26 +4,33 @@ Prints the final scores with their terms (legacy ``(A + H)·sqrt(B)`` and RSL21)
 buildings per fieryness code and the water used; ``--json`` prints the same as one object. ``--png FILE``
 draws the city at the end (and, with ``--every K``, every K steps into ``FILE`` with ``_tNNN`` added).
 The map's ``config/`` gives the fire-brigade limits, λ of the random ignitions and the number of steps.
+
+Defaults: the shipped test map, a scenario with fire (the map's own if it has fires, else our shipped fire
+scenario for that map: `tools.datapaths.fire_scenario`), the shipped Q-table.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from agent.fireview import FIERYNESS_NAMES
 from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--map", required=True, help="RCRS map directory (holding map/map.gml and config/)")
-    p.add_argument("--scenario", help="scenario.xml to use instead of the map's own")
-    who = p.add_mutually_exclusive_group(required=True)
+    p.add_argument("--map", default="test",
+                   help="RCRS map directory (holding map/map.gml and config/) or map name (default test)")
+    p.add_argument("--scenario", help="scenario.xml to use (default: the map's own if it has fires, else our "
+                                      "shipped fire scenario for the map)")
+    who = p.add_mutually_exclusive_group()
     who.add_argument("--strategy", help="fixed strategy name (extinguish_easiest, ..., random, adf)")
-    who.add_argument("--qtable", help="Q-table file to play greedily")
+    who.add_argument("--qtable", help="Q-table file to play greedily (default: the shipped qtables/pretrained.npz)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--steps", type=int, help="steps (default: the map's kernel.timesteps, else 300)")
     p.add_argument("--brigades", type=int, help="number of fire brigades (default: the scenario's)")
@@ -31,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", choices=("fire_era", "head"), default="fire_era",
                    help="misc/refuge semantics (default fire_era: fire hurts civilians)")
     p.add_argument("--lambda", dest="lam", type=float, help="random ignitions per step (default: the map's)")
-    p.add_argument("--png", help="write a picture of the city at the end to this PNG file")
+    p.add_argument("--png", nargs="?", const="sim-run.png", metavar="FILE",
+                   help="write a picture of the city at the end to this PNG file (default name sim-run.png)")
     p.add_argument("--every", type=int, help="with --png: also draw every K steps (FILE_tNNN.png)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
 
@@ -39,10 +47,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _strategy(args: argparse.Namespace):
     from agent.decision.strategies import make_strategy
 
-    if args.qtable:
+    if args.qtable or not args.strategy:
         from agent.decision.policy import QPolicy
+        from tools.cmd_evaluate import default_qtable
 
-        return QPolicy(load_qtable(args.qtable))
+        return QPolicy(load_qtable(args.qtable or default_qtable()))
     try:
         return make_strategy(args.strategy, rng=np.random.default_rng(args.seed))
     except ValueError as exc:
@@ -61,8 +70,21 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--steps must be at least 1")
     if args.brigades is not None and args.brigades < 0:
         raise UsageError("--brigades must not be negative")
+    from tools.datapaths import DataNotFoundError, find_map, fire_scenario
+
     try:
-        city = load_map(args.map, args.scenario)
+        map_dir = find_map(args.map)
+    except DataNotFoundError as exc:
+        raise UsageError(f"--map: {exc}") from None
+    scenario = args.scenario
+    if scenario is None:
+        scenario = fire_scenario(map_dir)
+        if scenario is None and not args.ignite:
+            print(f"firebrigade: note: the scenario of {map_dir.name} has no fire and no fire scenario is shipped "
+                  "for it; light buildings with --ignite ID,... (`firebrigade map info` lists them) or give "
+                  "--scenario", file=sys.stderr)
+    try:
+        city = load_map(map_dir, scenario)
     except MapError as exc:
         raise UsageError(str(exc)) from None
     extra: list[int] = []
@@ -74,10 +96,10 @@ def run(args: argparse.Namespace) -> int:
         known = set(city.building_ids.tolist())
         unknown = [b for b in extra if b not in known]
         if unknown:
-            raise UsageError(f"--ignite: {unknown[0]} is not a building of {args.map}")
-    cfg_dir = Path(args.map) / "config"
+            raise UsageError(f"--ignite: {unknown[0]} is not a building of {map_dir.name}")
+    cfg_dir = map_dir / "config"
     try:
-        cfg = read_map_config(args.map)
+        cfg = read_map_config(map_dir)
         params = FireParams.from_config(cfg_dir) if cfg_dir.is_dir() else FireParams()
     except ValueError as exc:
         raise UsageError(str(exc)) from None
@@ -110,9 +132,9 @@ def run(args: argparse.Namespace) -> int:
     status.end()
     if render:
         render(env.last_view, png)
-    name = args.strategy or f"qtable:{args.qtable}"
+    name = args.strategy or f"qtable:{args.qtable or 'pretrained'}"
     if args.json:
-        out = {"map": str(args.map), "strategy": name, "profile": args.profile, "brigades": env.n_brigades,
+        out = {"map": str(map_dir), "scenario": str(scenario) if scenario else None, "strategy": name, "profile": args.profile, "brigades": env.n_brigades,
                **result.to_json()}
         print(json.dumps(out, sort_keys=True))
         return 0
@@ -120,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
     counts = result.fieryness_counts
     print(f"map {city.name}: {city.n_buildings} buildings, {env.n_brigades} brigades, "
           f"{s['n_civilians']} civilians; strategy {name}; seed {args.seed}")
+    print(f"scenario: {scenario or 'the map’s own'}; fires at the start: "
+          f"{', '.join(map(str, (*city.scenario.fires, *extra))) or 'none'}")
     end = "fire out" if result.terminated else "time up"
     print(f"steps run: {result.steps} ({end}); wall time {result.seconds:.3f} s")
     print(f"legacy score {result.legacy:.4f} = (A {s['alive']} + H {s['health']:.4f}) × sqrt(B {s['buildings']:.4f})")
@@ -128,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"reward {result.reward_sum:.2f}: water damage {parts['water_damage']:.0f}, fiery {parts['fiery']:.0f}, "
           f"burnt out {parts['burnt_out']:.0f}, civilians {parts['civilians']:.2f}"
           + (f"; after the fire: {result.reward_rest:.2f}" if result.terminated else ""))
-    print("fieryness 0-8: " + " ".join(str(c) for c in counts))
+    print("buildings by fieryness: " + ", ".join(f"{FIERYNESS_NAMES[k]} ({k}) {c}" for k, c in enumerate(counts)))
     print(f"extinguish accepted {result.extinguish_accepted}, water used {result.water_used}")
     if png:
         print(f"picture: {png}")

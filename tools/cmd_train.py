@@ -1,15 +1,21 @@
 """`firebrigade train`: the seed's lesson-by-lesson training in sim_lite, one CSV row per episode.
 
-Reads top to bottom like a training script: flags (every hyper-parameter with the paper's default), the
-curriculum loop with a progress line on stderr, then the outputs — the Q-table with its provenance
-(written after every lesson, atomically), the per-episode CSV, learning-curve PNGs and a summary.
+Reads top to bottom like a training script: flags (every hyper-parameter; defaults are the shipped table's
+recipe, `training.RECIPE`, and `--paper-defaults` gives the paper's values, `training.PAPER`), the curriculum
+loop with a progress line on stderr, then the outputs — the Q-table with its provenance, the per-episode CSV,
+learning-curve PNGs and a summary. The table and the CSV are written only when the curriculum completes;
+after every lesson the table so far goes to its own checkpoint file (`tools.train_checkpoint`), which
+`--resume` continues from, so an interrupted run loses at most the lesson in flight and never leaves a
+partial table under `--out`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from contextlib import ExitStack
+from dataclasses import replace
 from pathlib import Path
 
 from agent.atomic import atomic_path
@@ -22,25 +28,35 @@ from tools.progress import StatusLine
 DEFAULT_OUT = "qtable-trained.npz"
 
 
+LEARNING_RATES = ("alpha", "gamma", "epsilon_start", "epsilon_decay", "lesson_epsilon")
+
+
+def _default_help(name: str) -> str:
+    ours, paper = getattr(training.RECIPE, name), getattr(training.PAPER, name)
+    return f"default {ours}" + (f"; the paper's {paper}, with --paper-defaults" if ours != paper else "")
+
+
 def add_learning_arguments(p: argparse.ArgumentParser, *, epsilon_start_help: str = "ε of lesson 1's first episode",
                            lesson_epsilon_help: str = "ε at the start of every later lesson") -> argparse._ArgumentGroup:
-    """The SARSA rates (read back by `hyper_from`), shared by `train`, `bench train` and `experiment`."""
-    h = training.Hyperparameters()
-    g = p.add_argument_group("learning (seed §5.1 defaults)")
-    g.add_argument("--alpha", type=float, default=h.alpha, help=f"learning rate α (default {h.alpha})")
-    g.add_argument("--gamma", type=float, default=h.gamma, help=f"discount γ (default {h.gamma})")
-    g.add_argument("--epsilon-start", type=float, default=h.epsilon_start,
-                   help=f"{epsilon_start_help} (default {h.epsilon_start})")
-    g.add_argument("--epsilon-decay", type=float, default=h.epsilon_decay,
-                   help=f"ε ← ε·decay after every episode (default {h.epsilon_decay})")
-    g.add_argument("--lesson-epsilon", type=float, default=h.lesson_epsilon,
-                   help=f"{lesson_epsilon_help} (default {h.lesson_epsilon})")
+    """The SARSA rates (read back by `hyper_from`), shared by `train`, `bench train` and `experiment`.
+    A rate not given is the shipped table's recipe (`training.RECIPE`), or with --paper-defaults the paper's."""
+    g = p.add_argument_group("learning (defaults: the shipped table's recipe)")
+    g.add_argument("--paper-defaults", action="store_true",
+                   help="default every rate to the paper's value (seed §5.1: α 0.7, γ 0.5, ε 1.0 × 0.9 per "
+                        "episode) instead of the shipped table's recipe (the same with γ 0.99)")
+    g.add_argument("--alpha", type=float, help=f"learning rate α ({_default_help('alpha')})")
+    g.add_argument("--gamma", type=float, help=f"discount γ ({_default_help('gamma')})")
+    g.add_argument("--epsilon-start", type=float, help=f"{epsilon_start_help} ({_default_help('epsilon_start')})")
+    g.add_argument("--epsilon-decay", type=float,
+                   help=f"ε ← ε·decay after every episode ({_default_help('epsilon_decay')})")
+    g.add_argument("--lesson-epsilon", type=float,
+                   help=f"{lesson_epsilon_help} ({_default_help('lesson_epsilon')})")
     return g
 
 
 def add_training_flags(p: argparse.ArgumentParser) -> None:
     """Hyper-parameters and the convergence rule, shared by `train` and `bench train`."""
-    h, c = training.Hyperparameters(), training.Convergence()
+    h, c = training.RECIPE, training.Convergence()
     g = add_learning_arguments(p)
     g.add_argument("--reward", choices=sorted(READINGS), default=h.reward,
                    help=f"reading of the seed's reward (agent/decision/reward.py; default {h.reward})")
@@ -69,15 +85,17 @@ def lessons_from(args: argparse.Namespace) -> list[int]:
 
 
 def hyper_from(args: argparse.Namespace) -> training.Hyperparameters:
-    for name in ("alpha", "gamma", "epsilon_start", "epsilon_decay", "lesson_epsilon"):
-        v = getattr(args, name)
+    base = training.PAPER if getattr(args, "paper_defaults", False) else training.RECIPE
+    rates = {}
+    for name in LEARNING_RATES:
+        v = getattr(args, name, None)
+        v = getattr(base, name) if v is None else v
         if not 0.0 <= v <= 1.0:
             raise UsageError(f"--{name.replace('_', '-')} must lie in [0, 1], got {v}")
-    return training.Hyperparameters(alpha=args.alpha, gamma=args.gamma, epsilon_start=args.epsilon_start,
-                                    epsilon_decay=args.epsilon_decay, lesson_epsilon=args.lesson_epsilon,
-                                    validate=getattr(args, "validate", False),
-                                    reward=getattr(args, "reward", training.Hyperparameters().reward),
-                                    average_early=getattr(args, "average_early", False))
+        rates[name] = v
+    return replace(base, **rates, validate=getattr(args, "validate", False),
+                   reward=getattr(args, "reward", base.reward),
+                   average_early=getattr(args, "average_early", False))
 
 
 def rule_from(args: argparse.Namespace) -> training.Convergence:
@@ -92,7 +110,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="training seed: maps, placements, exploration (default 0)")
     p.add_argument("--init", type=Path, help="start from this Q-table instead of a zero table")
     p.add_argument("--out", type=Path, default=Path(DEFAULT_OUT),
-                   help=f"Q-table to write (default ./{DEFAULT_OUT})")
+                   help=f"Q-table to write when the curriculum completes (default ./{DEFAULT_OUT}); after every "
+                        "lesson the table so far goes to OUT's checkpoint file, NAME.checkpoint.npz")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from OUT's checkpoint file (same options as that run)")
     p.add_argument("--csv", type=Path, help="write one row per episode to this CSV file")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write learning-curve PNGs into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON summary object instead of the table")
@@ -118,7 +139,7 @@ class Progress:
         width = 20
         filled = min(width, rec.episode * width // max(1, self.max_episodes))
         bar = "#" * filled + "." * (width - filled)
-        line = f"{self.lesson} [{bar}] ep {rec.episode:4d} ε={rec.epsilon:.3f} score={rec.score:.3f}"
+        line = f"{self.lesson} [{bar}] ep {rec.episode:4d} ε={rec.epsilon:.3f} episode score={rec.score:.3f}"
         if rec.converged:
             self.status.end(line + " converged")
         else:
@@ -129,28 +150,34 @@ class Progress:
 
 
 class CsvSink:
-    """Per-episode rows streamed to a temp file beside the target, renamed into place at the end (also when
-    interrupted), so the CSV appears whole and loses at most the episode in flight."""
+    """Per-episode rows streamed to a temp file beside the target, renamed into place only when the
+    curriculum completes (`close(complete=True)`): an interrupted run leaves any previous CSV untouched, and
+    its finished lessons' rows are in the checkpoint, from which `--resume` writes them again."""
 
-    def __init__(self, path: Path | None) -> None:
+    def __init__(self, path: Path | None, earlier: list[training.EpisodeRecord] = ()) -> None:
         self.path = path
         self.fh = None
-        self._stack = ExitStack()  # holds the atomic_path: the rename happens when it closes
+        self._stack = ExitStack()  # holds the atomic_path: the rename happens when it closes cleanly
         if path is not None:
             tmp = self._stack.enter_context(atomic_path(path, suffix=".tmp"))
             self.fh = open(tmp, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed in close())
             self.fh.write(",".join(training.CSV_COLUMNS) + "\n")
+            for rec in earlier:
+                self.write(rec)
 
     def write(self, rec: training.EpisodeRecord) -> None:
         if self.fh is not None:
             self.fh.write(training.episodes_csv([rec]).split("\n", 1)[1])
             self.fh.flush()
 
-    def close(self) -> None:
+    def close(self, complete: bool) -> None:
         if self.fh is not None:
             self.fh.close()
             self.fh = None
-            self._stack.close()  # fsync + rename into place
+            if complete:
+                self._stack.close()  # fsync + rename into place
+            else:  # the temp file is removed, the old CSV stays
+                self._stack.__exit__(KeyboardInterrupt, KeyboardInterrupt(), None)
 
 
 def write_curves(plot_dir: Path, result: training.CurriculumResult) -> list[Path]:
@@ -178,29 +205,57 @@ def reevaluation_check(table: QTable) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tools import train_checkpoint as ckpt
+
     lessons = lessons_from(args)
     hyper, rule = hyper_from(args), rule_from(args)
-    table = load_qtable(args.init) if args.init is not None else None
+    checkpoint = ckpt.checkpoint_path(args.out)
+    run_settings = ckpt.settings(args.seed, lessons, hyper, rule)
+    done: list[training.LessonResult] = []
+    if args.resume:
+        if args.init is not None:
+            raise UsageError("--resume continues from the checkpoint's table; drop --init")
+        try:
+            resumed = ckpt.load(checkpoint, run_settings)
+        except ckpt.CheckpointError as exc:
+            raise UsageError(str(exc)) from None
+        table, done = resumed.table, resumed.done
+    else:
+        table = load_qtable(args.init) if args.init is not None else None
     progress = Progress(not args.quiet, rule.max_episodes)
-    sink = CsvSink(args.csv)
+    sink = CsvSink(args.csv, [e for r in done for e in r.episodes])
+    saved: list[int] = [r.spec.number for r in done]
 
     def on_lesson_done(result: training.CurriculumResult) -> None:
-        result.table.save(args.out)  # after every lesson: an interruption keeps the lessons done
+        ckpt.save(checkpoint, result, run_settings)  # its own file: --out is written only when all are done
+        saved[:] = [r.spec.number for r in result.lessons]
 
     def on_episode(rec: training.EpisodeRecord) -> None:
         sink.write(rec)
         progress.episode(rec)
 
+    complete = False
     try:
         result = training.train_curriculum(lessons, seed=args.seed, table=table, hyper=hyper, rule=rule,
                                            on_episode=on_episode, on_lesson_start=progress.start,
-                                           on_lesson_done=on_lesson_done)
-    finally:
-        sink.close()
+                                           on_lesson_done=on_lesson_done, done=done)
+        if args.check:
+            result.table.provenance["check"] = reevaluation_check(result.table)
+        result.table.save(args.out)
+        complete = True
+    except KeyboardInterrupt:
         progress.done()
-    if args.check:
-        result.table.provenance["check"] = reevaluation_check(result.table)
-    result.table.save(args.out)
+        if saved:
+            kept = f"finished lessons {','.join(map(str, saved))} saved in {checkpoint}; continue with the same " \
+                   "options and --resume"
+        else:
+            kept = "no lesson had finished, nothing saved"
+        print(f"firebrigade: interrupted; {args.out} not written ({kept})", file=sys.stderr)
+        return 130
+    finally:
+        sink.close(complete)
+        progress.done()
+    checkpoint.unlink(missing_ok=True)
     pngs = write_curves(args.plot, result) if args.plot is not None else []
     summary = result.to_json() | {"out": str(args.out), "csv": str(args.csv) if args.csv else None,
                                   "plots": [str(p) for p in pngs]}
@@ -209,10 +264,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"trained lessons {args.lessons} from seed {args.seed} in {result.seconds:.1f} s "
           f"({len(result.episodes)} episodes)")
-    print("| lesson | name | episodes | converged at | final score | seconds |")
+    print(f"| lesson | name | episodes | converged | mean episode score, last {rule.window} episodes | seconds |")
     print("|---|---|---|---|---|---|")
     for r in result.lessons:
-        conv = r.converged_at if r.converged_at is not None else f"no (cap {rule.max_episodes})"
+        # A lesson stops when the rule holds, so a converged lesson's episode count is where it converged.
+        conv = "yes" if r.converged_at is not None else f"no (stopped at the cap of {rule.max_episodes})"
         print(f"| {r.spec.number} | {r.spec.name} | {len(r.episodes)} | {conv} | {r.final_score:.3f} | "
               f"{r.seconds:.1f} |")
     print(f"Q-table written to {args.out}")

@@ -220,12 +220,10 @@ class ScenarioFamily:
 
 
 def default_maps_dir() -> Path:
-    """`../shared/maps` beside the checkout (or FIREBRIGADE_SHARED/maps), found from the package path."""
-    import os
+    """The maps the package ships (`tools.datapaths`): test/ and sakae/."""
+    from tools.datapaths import shipped_maps_dir
 
-    shared = os.environ.get("FIREBRIGADE_SHARED")
-    root = Path(shared) if shared else Path(__file__).resolve().parent.parent.parent / "shared"
-    return root / "maps"
+    return shipped_maps_dir()
 
 
 def scenario_families(maps_dir: Path | None = None, extra_maps: Sequence[Path] = ()) -> dict[str, ScenarioFamily]:

@@ -686,6 +686,9 @@ def outcome_of(summary: object, result: object | None) -> EpisodeOutcome:
     """
     if summary.connected <= 0:
         raise EpisodeFailed(summary.reason)
+    errors = int(getattr(summary, "decision_errors", 0) or 0)
+    if errors:  # a brigade rested where its policy raised: not an episode of this policy, and no SARSA update
+        raise EpisodeFailed(f"{errors} decision error(s) in the brigades' policy")
     if summary.exit_code != 0:  # stalled, reset, protocol error: the run did not end with the kernel's end
         raise EpisodeFailed(f"brigades ended badly: {summary.reason}")
     score = None if result is None else result.score

@@ -113,6 +113,13 @@ class Hyperparameters:
         return dict(self.__dict__)
 
 
+# The paper's values (seed §5.1) and the shipped table's recipe (qtables/pretrained.npz, README "Results"):
+# the same but γ 0.99, which did better than the paper's 0.5 on tuning cases 200–229. `firebrigade train`
+# defaults to RECIPE; `--paper-defaults` gives PAPER.
+PAPER = Hyperparameters()
+RECIPE = replace(PAPER, gamma=0.99)
+
+
 @dataclass(frozen=True)
 class Convergence:
     window: int = 16  # K: episodes in the score's moving average (one round of a lesson's 16 scenarios)
@@ -575,6 +582,14 @@ class LessonResult:
             "kept_table_of_episode": self.kept,
         }
 
+    @staticmethod
+    def from_json(data: dict, rows: Sequence[dict]) -> LessonResult:
+        """A finished lesson back from `to_json` and its episodes' CSV rows (a training checkpoint)."""
+        return LessonResult(lesson_spec(int(data["lesson"])), [EpisodeRecord(**r) for r in rows],
+                            data["converged_at"], float(data["final_score"]), float(data["seconds"]),
+                            [(int(e), float(v)) for e, v in data.get("validations", [])],
+                            data.get("kept_table_of_episode"))
+
 
 EpisodeCallback = Callable[[EpisodeRecord], None]
 
@@ -697,16 +712,22 @@ def train_curriculum(
     on_episode: EpisodeCallback | None = None,
     on_lesson_start: Callable[[LessonSpec], None] | None = None,
     on_lesson_done: Callable[[CurriculumResult], None] | None = None,
+    done: Sequence[LessonResult] = (),
 ) -> CurriculumResult:
-    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4)."""
+    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4).
+
+    `done`: lessons already trained (a resumed checkpoint; `table` is then the table they left): they are
+    kept in the result and not played again. Each lesson draws its maps and exploration from (seed, lesson)
+    alone, so a resumed curriculum ends with the same table as an uninterrupted one."""
     hyper = hyper or Hyperparameters()
     rule = rule or Convergence()
     table = table if table is not None else QTable.zeros()
     table.reward = reward_reading(hyper.reward).name  # QPolicy learns with the table's reading
     previous = table.provenance or None
-    started = time.perf_counter()
-    results: list[LessonResult] = []
-    next_episode = 1
+    results: list[LessonResult] = list(done)
+    started = time.perf_counter() - sum(r.seconds for r in results)
+    next_episode = 1 + sum(len(r.episodes) for r in results)
+    finished = {r.spec.number for r in results}
 
     def snapshot() -> CurriculumResult:
         seconds = time.perf_counter() - started
@@ -726,6 +747,8 @@ def train_curriculum(
         return CurriculumResult(table, list(results), int(seed), seconds, hyper, rule)
 
     for k, number in enumerate(lessons):
+        if number in finished:
+            continue
         spec = lesson_spec(number)
         if on_lesson_start is not None:
             on_lesson_start(spec)

@@ -175,6 +175,13 @@ class QTable:
             return QTableError(f"Q-table {path}: {what}")
 
         try:
+            if not zipfile.is_zipfile(path):  # a bare .npy, a pickle or any other file: say so, not numpy's advice
+                if not path.exists():
+                    raise fail("file not found")
+                if path.is_dir():
+                    raise fail("is a directory, not a Q-table file")
+                raise fail("not an .npz file (a firebrigade Q-table is an .npz archive of q, visits and meta, "
+                           "as `firebrigade train` writes it)")
             with np.load(path, allow_pickle=False) as data:
                 names = set(data.files)
                 if not {"q", "meta"} <= names:

@@ -189,7 +189,9 @@ def test_a_failing_strategy_rests_instead_of_dropping_the_brigade(traces_dir):
 
     s, report = asyncio.run(go())
     assert report.ok and report.commands["AKRest"] > 0
-    assert s.exit_code == 0 and s.brigades[0].decision_errors > 0
+    # The brigade plays on, but the run is not the policy's play: counted, named, and no clean exit.
+    assert s.brigades[0].decision_errors > 0 and s.decision_errors == s.brigades[0].decision_errors
+    assert s.exit_code == EXIT_CODES["decision-error"] and "decision error" in s.reason
 
 
 def test_connect_ok_without_fire_config_is_reported():

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+import qtables
 from agent.decision.qtable import QTable
-from tools import cli, training
+from tools import cli, train_checkpoint, training
 
 SHORT = ["--max-episodes", "6", "--window", "2", "--patience", "2", "--quiet"]
 
@@ -51,7 +53,26 @@ def test_train_cli_writes_table_csv_and_json(tmp_path, capsys):
     prov = table.provenance
     assert prov["seed"] == 5 and prov["made_by"] == "firebrigade train"
     assert [lesson["lesson"] for lesson in prov["lessons"]] == [1, 2]
-    assert prov["hyperparameters"]["alpha"] == 0.7 and prov["hyperparameters"]["gamma"] == 0.5
+    # The defaults are the shipped table's recipe (the paper's rates with γ 0.99) ...
+    assert prov["hyperparameters"] == training.RECIPE.to_json()
+    assert prov["hyperparameters"]["alpha"] == 0.7 and prov["hyperparameters"]["gamma"] == 0.99
+
+
+def test_paper_defaults_give_the_papers_rates_and_a_flag_still_wins(tmp_path, capsys):
+    out = tmp_path / "q.npz"
+    assert cli.main(["train", "--lessons", "1", "--out", str(out), "--paper-defaults", *SHORT]) == 0
+    assert QTable.load(out).provenance["hyperparameters"] == training.PAPER.to_json()
+    assert training.PAPER.gamma == 0.5 and training.PAPER.alpha == 0.7 and training.PAPER.epsilon_decay == 0.9
+    assert cli.main(["train", "--lessons", "1", "--out", str(out), "--paper-defaults", "--alpha", "0.3", *SHORT]) == 0
+    hyper = QTable.load(out).provenance["hyperparameters"]
+    assert hyper["alpha"] == 0.3 and hyper["gamma"] == 0.5
+    capsys.readouterr()
+
+
+def test_shipped_table_is_made_by_the_default_recipe():
+    """The shipped table's provenance names the recipe `train` defaults to (README's Quick start)."""
+    shipped = QTable.load(Path(qtables.__file__).parent / "pretrained.npz").provenance["hyperparameters"]
+    assert shipped == training.RECIPE.to_json()
 
 
 def test_same_seed_same_table(tmp_path, capsys):
@@ -73,3 +94,60 @@ def test_bad_input_is_one_clear_error(argv, needle, capsys, tmp_path, monkeypatc
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "qtable-trained.npz").exists()
+
+
+def _interrupt_in_lesson(number: int, monkeypatch) -> None:
+    """Ctrl-C as lesson `number` starts (after the lessons before it were trained and checkpointed)."""
+    real = training.train_on_maps
+
+    def train_on_maps(table, maps, spec, *a, **k):
+        if spec.number == number:
+            raise KeyboardInterrupt
+        return real(table, maps, spec, *a, **k)
+
+    monkeypatch.setattr(training, "train_on_maps", train_on_maps)
+
+
+def test_an_interrupted_train_keeps_the_old_out_and_resumes_to_the_same_table(tmp_path, capsys, monkeypatch):
+    out, rows = tmp_path / "q.npz", tmp_path / "rows.csv"
+    out.write_bytes(b"the previous table")
+    rows.write_text("the previous csv\n")
+    argv = ["train", "--lessons", "1-3", "--seed", "4", "--out", str(out), "--csv", str(rows), *SHORT]
+    with monkeypatch.context() as m:
+        _interrupt_in_lesson(3, m)
+        assert cli.main(argv) == 130
+    err = capsys.readouterr().err
+    checkpoint = train_checkpoint.checkpoint_path(out)
+    assert str(checkpoint) in err and "--resume" in err and "lessons 1,2" in err
+    assert out.read_bytes() == b"the previous table" and rows.read_text() == "the previous csv\n"
+    assert [r["lesson"] for r in QTable.load(checkpoint).provenance["checkpoint"]["lessons"]] == [1, 2]
+    assert not list(tmp_path.glob(".*.tmp"))  # no temp file left behind
+
+    assert cli.main([*argv, "--resume"]) == 0
+    assert not checkpoint.exists()
+    resumed, resumed_rows = QTable.load(out), rows.read_text()
+    whole = tmp_path / "whole.npz"
+    assert cli.main(["train", "--lessons", "1-3", "--seed", "4", "--out", str(whole), "--csv",
+                     str(tmp_path / "whole.csv"), *SHORT]) == 0
+    capsys.readouterr()
+    uninterrupted = QTable.load(whole)
+    assert np.array_equal(resumed.values, uninterrupted.values)
+    assert np.array_equal(resumed.visits, uninterrupted.visits)
+    assert "checkpoint" not in resumed.provenance
+    assert resumed.provenance["episodes"] == uninterrupted.provenance["episodes"]
+    strip = [line.rsplit(",", 1)[0] for line in resumed_rows.splitlines()]  # the last column is wall time
+    assert strip == [line.rsplit(",", 1)[0] for line in (tmp_path / "whole.csv").read_text().splitlines()]
+
+
+def test_resume_refuses_other_settings_and_a_missing_checkpoint(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "q.npz"
+    argv = ["train", "--lessons", "1-2", "--out", str(out), *SHORT]
+    assert cli.main([*argv, "--resume"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+    with monkeypatch.context() as m:
+        _interrupt_in_lesson(2, m)
+        assert cli.main(argv) == 130
+    assert cli.main([*argv, "--resume", "--gamma", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "hyperparameters.gamma: checkpoint 0.99, now 0.5" in err and "Traceback" not in err
+    assert not out.exists()
