@@ -59,9 +59,41 @@ def test_a_group_alone_shows_its_commands_and_fails(capsys):
     ["sim", "run", "--map", "{maps}/test", "--qtable"],
     ["connect", "--qtable"],
 ])
-def test_a_damaged_qtable_is_one_usage_error_naming_the_file_in_every_command(argv, tmp_path, capsys, maps_dir):
+@pytest.mark.parametrize("content", ["text", "npy", "pickle", "random"])
+def test_a_damaged_qtable_is_one_usage_error_naming_the_file_in_every_command(argv, content, tmp_path, capsys,
+                                                                             maps_dir):
+    import io
+    import pickle
+
+    import numpy as np
+
     bad = tmp_path / "table.npz"
-    bad.write_bytes(b"not a zip")
+    if content == "npy":  # a bare array, not the table's archive (np.load returns an ndarray, not a zip)
+        buf = io.BytesIO()
+        np.save(buf, np.zeros((270, 4)))
+        bad.write_bytes(buf.getvalue())
+    elif content == "pickle":
+        bad.write_bytes(pickle.dumps({"q": [0.0]}))
+    elif content == "random":
+        bad.write_bytes(np.random.default_rng(3).bytes(600))
+    else:
+        bad.write_bytes(b"not a zip")
     assert cli.main([a.format(maps=maps_dir) for a in argv] + [str(bad)]) == 2
     err = capsys.readouterr().err
     assert f"Q-table {bad}: damaged" in err and err.count("\n") == 1
+    assert "allow_pickle" not in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["connect", "--port", "99999"],
+    ["trace", "replay", "trace.jsonl.gz", "--port", "99999"],
+    ["kernel", "--map", "test", "--port", "-1"],
+    ["connect", "--port", "http"],
+    ["evaluate", "--no-such-option"],
+])
+def test_a_bad_option_is_one_line_and_exit_2(argv, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err
+    if "--port" in argv:
+        assert "--port" in err and "0..65535" in err or "port number" in err

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from agent.decision.strategies import STRATEGY_NAMES
@@ -45,6 +46,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--png-dir", type=Path, metavar="DIR",
                    help="end-of-run city pictures per scenario and strategy (first seed), and score bars")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...]}')
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="also write that JSON object to FILE (atomically, when every case is done)")
+    p.add_argument("--checkpoint", type=Path, metavar="FILE",
+                   help="journal of finished cases, kept until the run completes (default OUT.checkpoint.jsonl, "
+                        "or ./evaluate.checkpoint.jsonl without --out)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from its checkpoint journal (same options as that run)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
@@ -82,12 +90,26 @@ def run(args: argparse.Namespace) -> int:
     total = len(scenarios) * args.seeds
     done = [0]
     status = StatusLine(not args.quiet)
+    journal = _journal(args, table, scenarios, names)
 
     def on_case(case: evaluation.Case, outcomes: list) -> None:
         done[0] += 1
-        best = max(outcomes, key=lambda o: o.score)
-        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
-                    f"{best.score:.3f}", force=done[0] == total)
+        key = _case_key(case)
+        if key not in journal.units:
+            journal.add(key, [{"strategy": o.strategy, "seed": o.seed, "score": o.score} for o in outcomes])
+        top = max(o.score for o in outcomes)
+        leaders = [o.strategy for o in outcomes if o.score == top]
+        best = (f"all {len(leaders)} strategies tie at {top:.3f}" if len(leaders) == len(outcomes)
+                else f"best {', '.join(leaders)} {top:.3f}")
+        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: {best}",
+                    force=done[0] == total)
+
+    def finished(case: evaluation.Case) -> list | None:
+        rows = journal.units.get(_case_key(case))
+        if rows is None:
+            return None
+        return [evaluation.Outcome(case.scenario, r["strategy"], int(r["seed"]), float(r["score"]), None)
+                for r in rows]
 
     pictures: list[Path] = []
 
@@ -104,11 +126,24 @@ def run(args: argparse.Namespace) -> int:
     try:
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
                                  extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
-                                 on_case=on_case, on_end=on_end)
+                                 on_case=on_case, on_end=on_end, finished=finished)
     except (MapError, FileNotFoundError, ValueError) as exc:
+        journal.close(complete=False)
         raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        status.end()
+        journal.close(complete=False)
+        kept = (f"{len(journal.units)} finished cases are in {journal.path}; continue with the same options and "
+                "--resume") if journal.units else "no case had finished"
+        print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
+        return 130
     finally:
         status.end()
+    if args.out is not None:
+        from agent.atomic import atomic_write
+
+        atomic_write(args.out, json.dumps(ev.results_json()) + "\n")
+    journal.close(complete=True)
     if args.png_dir is not None:
         from tools import plots
 
@@ -130,6 +165,30 @@ def run(args: argparse.Namespace) -> int:
     for p in pictures:
         print(f"png: {p}")
     return 0
+
+
+def _case_key(case: evaluation.Case) -> str:
+    return f"{case.scenario}/{case.index}"
+
+
+def _journal(args: argparse.Namespace, table, scenarios: list[str], names: list[str]):  # noqa: ANN001
+    """The run's checkpoint journal (`tools.journal`): resumed with --resume, else a fresh one."""
+    import hashlib
+
+    from tools.journal import Journal, JournalError
+
+    path = args.checkpoint or (args.out.with_name(args.out.name + ".checkpoint.jsonl") if args.out
+                               else Path("evaluate.checkpoint.jsonl"))
+    settings = {"qtable": None if table is None else hashlib.sha256(table.values.tobytes()).hexdigest()[:16],
+                "scenarios": scenarios, "strategies": names, "seeds": args.seeds, "first_seed": args.first_seed,
+                "brigades": args.brigades, "maps": str(args.maps) if args.maps else None,
+                "map": [str(d) for d in args.map]}
+    if not args.resume:
+        return Journal(path, settings)
+    try:
+        return Journal.resume(path, settings)
+    except JournalError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _ci(s: evaluation.Summary) -> tuple[float, float, float]:

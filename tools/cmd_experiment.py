@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
-from tools import experiments
+from tools import experiment_checkpoint, experiments
 from tools.cli import UsageError, load_qtable
 from tools.cmd_train import add_learning_arguments, hyper_from
 from tools.progress import StatusLine
@@ -22,6 +23,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"training episodes per learner and map (default {experiments.BUDGET})")
     p.add_argument("--plot", type=Path, metavar="DIR", help="learning curves of expert and newbie per map (PNGs)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="also write that JSON object to FILE (atomically, when every seed is done)")
+    p.add_argument("--checkpoint", type=Path, metavar="FILE",
+                   help="journal of finished seeds, kept until the run completes (default OUT.checkpoint.jsonl, "
+                        "or ./experiment.checkpoint.jsonl without --out)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from its checkpoint journal (same options as that run)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_learning_arguments(p, epsilon_start_help="newbie's first ε", lesson_epsilon_help="expert's first ε")
 
@@ -38,8 +46,12 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(range(args.seed, args.seed + args.seeds))
     results = []
     status = StatusLine(not args.quiet)
+    journal = _journal(args, hyper, expert)
     try:
         for seed in seeds:
+            if str(seed) in journal.units:
+                results.append(experiment_checkpoint.from_json(journal.units[str(seed)]))
+                continue
             def progress(level: str, who: str, rec, seed=seed) -> None:
                 status.show(f"seed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
                             f"score={rec.score:.3f}")
@@ -48,6 +60,14 @@ def run(args: argparse.Namespace) -> int:
                 status.show(f"seed {seed}: training the expert (lessons 1-5) ...", force=True)
             results.append(experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule,
                                                         on_episode=progress))
+            journal.add(str(seed), experiment_checkpoint.to_json(results[-1]))
+    except KeyboardInterrupt:
+        status.end()
+        journal.close(complete=False)
+        kept = (f"seeds {', '.join(sorted(journal.units, key=int))} are finished in {journal.path}; continue with "
+                "the same options and --resume") if journal.units else "no seed had finished"
+        print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
+        return 130
     finally:
         status.end()
     result = results[0]
@@ -64,12 +84,18 @@ def run(args: argparse.Namespace) -> int:
                                              title=f"expert vs newbie, {lv.level.name} map (lesson-6 conditions, "
                                                    f"seed {result.seed})",
                                              converged=conv, checkpoints=greedy))
+    if summaries:
+        payload = {"seeds": [r.to_json() for r in results], "summary": [x.to_json() for x in summaries],
+                   "plots": [str(p) for p in pngs]}
+    else:
+        payload = result.to_json() | {"plots": [str(p) for p in pngs]}
+    if args.out is not None:
+        from agent.atomic import atomic_write
+
+        atomic_write(args.out, json.dumps(payload) + "\n")
+    journal.close(complete=True)
     if args.json:
-        if summaries:
-            print(json.dumps({"seeds": [r.to_json() for r in results], "summary": [x.to_json() for x in summaries],
-                              "plots": [str(p) for p in pngs]}))
-        else:
-            print(json.dumps(result.to_json() | {"plots": [str(p) for p in pngs]}))
+        print(json.dumps(payload))
         return 0
     print(f"expert (lessons 1-5 table) vs newbie (zero table) on lesson-6 conditions, {result.budget} episodes "
           f"each; every {experiments.CHECK_EVERY} episodes the greedy table plays {experiments.CHECK_EPISODES} fixed "
@@ -87,6 +113,24 @@ def run(args: argparse.Namespace) -> int:
     for p in pngs:
         print(f"plot: {p}")
     return 0
+
+
+def _journal(args: argparse.Namespace, hyper, expert):  # noqa: ANN001
+    """The run's checkpoint journal (`tools.journal`): resumed with --resume, else a fresh one."""
+    import hashlib
+
+    from tools.journal import Journal, JournalError
+
+    path = args.checkpoint or (args.out.with_name(args.out.name + ".checkpoint.jsonl") if args.out
+                               else Path("experiment.checkpoint.jsonl"))
+    settings = {"hyperparameters": hyper.to_json(), "episodes": args.episodes,
+                "expert": None if expert is None else hashlib.sha256(expert.values.tobytes()).hexdigest()[:16]}
+    if not args.resume:
+        return Journal(path, settings)
+    try:
+        return Journal.resume(path, settings)
+    except JournalError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def register(cli) -> None:

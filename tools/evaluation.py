@@ -345,10 +345,7 @@ class Evaluation:
         lines = ["| strategy | " + " | ".join(self.scenarios) + " |",
                  "|---|" + "---|" * len(self.scenarios)]
         for st in self.strategies:
-            cells = []
-            for sc in self.scenarios:
-                s = self.summary(sc, st)
-                cells.append(f"{s.mean:.3f} [{s.lo:.3f}, {s.hi:.3f}]")
+            cells = [interval_cell(self.summary(sc, st)) for sc in self.scenarios]
             lines.append(f"| {st} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
@@ -360,10 +357,17 @@ class Evaluation:
                  "|---|" + "---|" * len(self.scenarios)]
         margins = {sc: self.margins(sc) for sc in self.scenarios}
         for st in others:
-            cells = [f"{margins[sc][st].mean:+.3f} [{margins[sc][st].lo:+.3f}, {margins[sc][st].hi:+.3f}]"
-                     for sc in self.scenarios]
+            cells = [interval_cell(margins[sc][st], signed=True) for sc in self.scenarios]
             lines.append(f"| {st} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
+
+
+def interval_cell(s: Summary, signed: bool = False) -> str:
+    """'mean [lo, hi]'; one case has no interval, and says so instead of showing [x, x]."""
+    f = "+.3f" if signed else ".3f"
+    if s.n < 2:
+        return f"{s.mean:{f}} (1 case, no interval)"
+    return f"{s.mean:{f}} [{s.lo:{f}}, {s.hi:{f}}]"
 
 
 def evaluate(
@@ -378,7 +382,9 @@ def evaluate(
     first_seed: int = 0,
     on_case: Callable[[Case, list[Outcome]], None] | None = None,
     on_end: Callable[[Case, str, FireEnv], None] | None = None,
+    finished: Callable[[Case], list[Outcome] | None] | None = None,
 ) -> Evaluation:
+    """`finished(case)`: the outcomes of a case already played (a resumed checkpoint), or None to play it."""
     families = scenario_families(maps_dir, extra_maps)
     unknown = [s for s in scenarios if s not in families]
     if unknown:
@@ -387,7 +393,9 @@ def evaluate(
     outcomes: list[Outcome] = []
     for sc in scenarios:
         for case in make_cases(families[sc], seeds, n_brigades, first_seed):
-            got = run_case(case, names, table, on_end)
+            got = finished(case) if finished is not None else None
+            if got is None:
+                got = run_case(case, names, table, on_end)
             outcomes.extend(got)
             if on_case is not None:
                 on_case(case, got)

@@ -279,8 +279,8 @@ class SeedSummary:
 
     level: str
     seeds: list[int]
-    converged: dict[str, list[int | None]]
-    median: dict[str, float]
+    converged: dict[str, list[int | None]]  # None: never converged within the budget
+    median: dict[str, float | None]  # None: the median seed never converged (more than the budget)
     start: dict[str, float]
     final: dict[str, float]
     expert_faster: int
@@ -301,7 +301,7 @@ def summarise(results: list[ExperimentResult]) -> list[SeedSummary]:
         out.append(SeedSummary(
             level=lv.level.name, seeds=[r.seed for r in results],
             converged={w: [x.run(w).converged_at for x in per_seed] for w in LEARNERS},
-            median={w: float(np.median(eps[w])) for w in LEARNERS},
+            median={w: (m if (m := float(np.median(eps[w]))) <= budget else None) for w in LEARNERS},
             start={w: float(np.mean([x.run(w).checkpoints[0][1] for x in per_seed])) for w in LEARNERS},
             final={w: float(np.mean([x.run(w).final for x in per_seed])) for w in LEARNERS},
             expert_faster=faster, expert_slower=slower))
@@ -316,7 +316,7 @@ def summary_markdown(summaries: list[SeedSummary], budget: int) -> str:
              "| expert faster / slower | greedy score at episode 0: expert vs newbie | final: expert vs newbie |",
              "|---|---|---|---|---|---|---|"]
     for s in summaries:
-        cells = [f"{conv(s.converged[w])} ({s.median[w]:g})" if s.median[w] <= budget
+        cells = [f"{conv(s.converged[w])} ({s.median[w]:g})" if s.median[w] is not None
                  else f"{conv(s.converged[w])} (>{budget})" for w in LEARNERS]
         cells.append(f"{s.expert_faster} / {s.expert_slower} of {len(s.seeds)}")
         cells.append(f"{s.start['expert']:.2f} vs {s.start['newbie']:.2f}")

@@ -128,10 +128,12 @@ def score_bars(
     fig, ax = plt.subplots(figsize=(7, 3.4))
     names = [r[0] for r in rows]
     means = np.array([r[1] for r in rows])
-    err = np.array([[r[1] - r[2] for r in rows], [r[3] - r[1] for r in rows]])
+    # A score is never negative: a t-interval reaching below 0 is drawn clipped at 0.
+    err = np.array([[r[1] - max(r[2], 0.0) for r in rows], [r[3] - r[1] for r in rows]])
     colours = ["C3" if n == "qtable" else "C0" for n in names]
     ax.bar(names, means, yerr=err, color=colours, capsize=3)
-    ax.set_ylabel("score (mean, 95% CI)")
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("legacy score (mean, 95% CI ≥ 0)")
     ax.set_title(scenario)
     ax.tick_params(axis="x", labelrotation=30, labelsize=8)
     ax.grid(axis="y", alpha=0.3)

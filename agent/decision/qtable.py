@@ -180,8 +180,8 @@ class QTable:
                     raise fail("file not found")
                 if path.is_dir():
                     raise fail("is a directory, not a Q-table file")
-                raise fail("not an .npz file (a firebrigade Q-table is an .npz archive of q, visits and meta, "
-                           "as `firebrigade train` writes it)")
+                raise fail("damaged or not an .npz file (a firebrigade Q-table is an .npz archive of q, visits "
+                           "and meta, as `firebrigade train` writes it)")
             with np.load(path, allow_pickle=False) as data:
                 names = set(data.files)
                 if not {"q", "meta"} <= names:

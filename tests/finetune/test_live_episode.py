@@ -108,3 +108,38 @@ def test_a_score_without_its_terms_is_kept_as_nan_and_survives_resume(tmp_path):
     result = ft.run_finetune(ft.FinetuneRequest(out=out, episodes=2, settings=settings, resume=True),
                              _episode(tmp_path, FakeLauncher(), FakeRunner()))
     assert np.isnan(result.state.rows[0].building_term) and result.state.rows[1].building_term == 0.55
+
+
+def _with_decision_errors(runner: FakeRunner, call: int) -> None:
+    """Run number `call` ends normally, but one brigade's decision code raised on 3 steps (it rested)."""
+    from agent.client import BrigadeResult
+
+    runner.summaries[call] = {"brigades": [
+        BrigadeResult(request_id=1, agent_id=900, end_reason="shutdown", steps=5, decision_errors=3),
+        BrigadeResult(request_id=2, agent_id=901, end_reason="shutdown", steps=5)]}
+
+
+def test_an_episode_with_decision_errors_fails_and_is_retried(tmp_path):
+    table = QTable.zeros()
+    start = table.save(tmp_path / "pre.npz")
+    settings = ft.settings_for(map="test", scenario=None, brigades="all", seed=3, think_time_ms=None,
+                               timesteps=None, qtable_in=start)
+    runner = FakeRunner()
+    _with_decision_errors(runner, 1)
+    result = ft.run_finetune(ft.FinetuneRequest(out=tmp_path / "ft.npz", episodes=1, settings=settings),
+                             _episode(tmp_path, FakeLauncher(), runner))
+    assert result.state.failures == ["episode 1 attempt 1: 3 decision error(s) in the brigades' policy"]
+    assert [r.attempts for r in result.state.rows] == [2]
+
+
+def test_live_evaluation_retries_a_run_with_decision_errors(tmp_path):
+    from tools import live_eval as le
+
+    path = QTable.zeros().save(tmp_path / "t.npz")
+    launcher, runner = FakeLauncher(), FakeRunner()
+    _with_decision_errors(runner, 1)
+    play = le.LivePlay(rcrs_home=tmp_path, run_root=tmp_path / "runs", launch=launcher, run_brigades=runner,
+                       failures=(FakeKernelError,))
+    contenders = le.parse_contenders([f"t={path}"], "adf")[:1]
+    runs = le.run_live_evaluation([le.LiveScenario("test", "test")], contenders, [1], play)
+    assert len(runner.calls) == 2 and len(runs) == 1  # the first run failed on its decision errors
