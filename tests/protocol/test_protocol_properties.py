@@ -147,14 +147,14 @@ def test_each_component_is_written_exactly_as_the_protobuf_runtime_writes_it(msg
 
 
 def _reject_or_decode(data: bytes) -> None:
+    """Bad bytes are refused with a ProtocolError; bytes that decode give a message that re-encodes (no error
+    swallowed: a decoded message the codec cannot write back is a bug) and decodes to itself again."""
     try:
         msg = decode_message(data)
     except ProtocolError:
         return
-    try:
-        encode_message(msg)
-    except ProtocolError:
-        pass
+    again = encode_message(msg)
+    assert decode_message(again) == msg
 
 
 @settings(max_examples=3000, deadline=None)

@@ -7,7 +7,10 @@ plus the ray-noise spread. We therefore
 - check sampled radiation weights against the spec within the binomial spread of the ray sampling, and the
   pair dynamics with the spec's weight injected (so the ray noise does not hide a dynamics error);
 - check the real maps (G4, G5) as distributions over several seeds: the spec's single run must fall inside
-  the range of ours, widened by 20 %.
+  a window around our seed mean, ±(2 sample sd + 20 %), which does not widen as seeds are added.
+
+Where sim_lite differs from the spec, the test says so with an explicit known-deviation mark (a strict xfail
+naming the difference; the README's fidelity section lists them), rather than a looser assertion.
 """
 
 from __future__ import annotations
@@ -23,8 +26,15 @@ ON_FIRE = (1, 2, 3)
 EXTINGUISHED = (5, 6, 7)
 
 
-def timing_ok(got: int | None, want: int) -> bool:
-    return got is not None and abs(got - want) <= 0.2 * want + 1
+def timing_ok(got: int | None, want: int | tuple[int, int]) -> bool:
+    """±20 % (+1 step for rounding) of the server's step, or of a range the spec gives ("t ≈ 50–61")."""
+    lo, hi = want if isinstance(want, tuple) else (want, want)
+    return got is not None and lo - 0.2 * lo - 1 <= got <= hi + 0.2 * hi + 1
+
+
+def known_deviation(reason: str):
+    """sim_lite differs from the spec here (README, fidelity): the spec's assertion is kept and must fail."""
+    return pytest.mark.xfail(strict=True, reason=f"known deviation: {reason}")
 
 
 # --------------------------------------------------------------------------------------------- G1
@@ -110,6 +120,13 @@ G2 = {
     ],
 }
 G2_CASES = [(side, fl, gap, *G2[(side, fl)][k]) for (side, fl) in G2 for k, gap in enumerate(GAPS)]
+G2_DEVIATIONS = {  # (side, floors, gap): how sim_lite differs (README, fidelity)
+    (20, 1, 3): "B peaks at 46.9° and crosses the 47° ignition point at step 30; the server's B peaked at 46° "
+                "and never ignited (a knife edge: the approach itself matches, see the peak test)",
+}
+G2_PARAMS = [pytest.param(*c, id=f"{c[0]}m-{c[1]}fl-gap{c[2]}",
+                          marks=[known_deviation(G2_DEVIATIONS[c[:3]])] if c[:3] in G2_DEVIATIONS else [])
+             for c in G2_CASES]
 
 
 def _rays(side_m: float) -> int:
@@ -121,25 +138,42 @@ def _rays(side_m: float) -> int:
 def test_g2_sampled_weights(side, gap):
     """w_A→B drawn by ray sampling: exactly 1/4 for a shared wall; otherwise the seed mean matches the
     geometric expectation and the spec's single draw lies within the binomial spread of ours."""
-    n = _rays(side)
-    weights = [world_model(pair(side, 1, gap), seed).pre.weight_matrix(2)[0, 1] for seed in range(6)]
+    weights = [world_model(pair(side, 1, gap), seed).pre.weight_matrix(2)[0, 1] for seed in range(WEIGHT_SEEDS)]
+    assert weight_problems(weights, side, gap) == []
+
+
+WEIGHT_SEEDS = 6
+
+
+def weight_problems(weights: list[float], side: int, gap: int) -> list[str]:
+    """What is wrong with sampled weights w_A→B: a shared wall gives exactly 1/4; otherwise the seed mean must
+    match the geometric expectation within 3 standard errors of the mean (+0.005 for the geometry's
+    approximation), and the spec's single server draw must lie within 3 sd of one draw of that expectation."""
     if gap == 0:
-        assert weights == pytest.approx([0.25] * 6)
-        return
+        return [] if weights == pytest.approx([0.25] * len(weights)) else [f"shared wall: {weights}, want 0.25"]
     expected = facing_wall_weight(side, gap)
-    sd = np.sqrt(expected * (1 - expected) / n)
-    assert np.mean(weights) == pytest.approx(expected, abs=3 * sd / np.sqrt(6) + 0.005)
+    sd = np.sqrt(expected * (1 - expected) / _rays(side))  # one draw of the ray sampling
+    out = []
+    if abs(np.mean(weights) - expected) > 3 * sd / np.sqrt(len(weights)) + 0.005:
+        out.append(f"mean {np.mean(weights):.4f} vs expected {expected:.4f}")
     spec = G2[(side, 1)][GAPS.index(gap)][0]
-    assert abs(weights[0] - spec) <= 4 * sd
+    if abs(spec - expected) > 3 * sd:
+        out.append(f"spec's draw {spec} is not a draw of {expected:.4f}")
+    return out
 
 
-@pytest.mark.parametrize(
-    "side,floors,gap,w,ignite_step,peak", G2_CASES, ids=[f"{s}m-{f}fl-gap{g}" for s, f, g, *_ in G2_CASES]
-)
-def test_g2_spread_between_two_buildings(side, floors, gap, w, ignite_step, peak):
-    """With the spec's w_A→B (= w_B→A) injected, B ignites when the server's B did, or never."""
-    city = pair(side, floors, gap)
-    m = world_model(city, 0, weights=np.array([[0.0, w], [w, 0.0]]))
+@pytest.mark.parametrize("side", [10, 20])
+@pytest.mark.parametrize("gap", GAPS)
+def test_the_weight_check_fails_at_weight_zero_and_at_double(side, gap):
+    """The check above must be able to fail: no radiation (w = 0) or twice the radiation is caught."""
+    assert weight_problems([0.0] * WEIGHT_SEEDS, side, gap)
+    expected = 0.25 if gap == 0 else facing_wall_weight(side, gap)
+    assert weight_problems([2 * expected] * WEIGHT_SEEDS, side, gap)
+
+
+def _pair_run(side: int, floors: int, gap: int, w: float) -> tuple[int | None, float]:
+    """(step B ignites or None within 200 steps, B's peak temperature before that) with w_A→B = w_B→A = w."""
+    m = world_model(pair(side, floors, gap), 0, weights=np.array([[0.0, w], [w, 0.0]]))
     m.ignite([0])
     lit, peak_before = None, 0.0
     for t in range(1, 201):
@@ -148,15 +182,29 @@ def test_g2_spread_between_two_buildings(side, floors, gap, w, ignite_step, peak
             lit = t
             break
         peak_before = max(peak_before, float(m.temperature[1]))
+    return lit, peak_before
+
+
+@pytest.mark.parametrize("side,floors,gap,w,ignite_step,peak", G2_PARAMS)
+def test_g2_spread_between_two_buildings(side, floors, gap, w, ignite_step, peak):
+    """With the spec's w_A→B (= w_B→A) injected, B ignites when the server's B did, or — where the spec says
+    "never" — never."""
+    lit, _ = _pair_run(side, floors, gap, w)
     if ignite_step is not None:
         assert timing_ok(lit, ignite_step), f"B ignited at {lit}, server {ignite_step}"
-    elif peak is None:
-        assert lit is None, f"B ignited at {lit}, the server's never did"
     else:
-        # The server's B peaked a few degrees below the ignition point (47): a knife edge. Require the same
-        # approach (peak within 15 %); crossing 47 late by a degree is within that tolerance.
-        assert peak_before == pytest.approx(peak, rel=0.15)
-        assert lit is None or lit > 20
+        assert lit is None, f"B ignited at {lit}, the server's never did"
+
+
+G2_PEAKS = [c for c in G2_CASES if c[5] is not None]
+
+
+@pytest.mark.parametrize("side,floors,gap,w,ignite_step,peak", G2_PEAKS,
+                         ids=[f"{s}m-{f}fl-gap{g}" for s, f, g, *_ in G2_PEAKS])
+def test_g2_b_approaches_the_ignition_point_as_the_servers_did(side, floors, gap, w, ignite_step, peak):
+    """Where the server's B peaked a few degrees below the ignition point (47°), ours peaks within 5 %."""
+    _, peak_before = _pair_run(side, floors, gap, w)
+    assert peak_before == pytest.approx(peak, rel=0.05)
 
 
 # --------------------------------------------------------------------------------------------- G3
@@ -170,7 +218,7 @@ G3 = [
     (10, 1, 10, 3000, 11, 0.77),
     (10, 1, 20, 3000, 22, 0.45),
     (20, 1, 1, 500, None, None),
-    (20, 1, 1, 1000, 61, 0.1),  # "t ≈ 50–61 (fuel ≈ 0.1)"
+    (20, 1, 1, 1000, (50, 61), 0.1),  # "W = 1000: t ≈ 50–61 (fuel left ≈ 0.1)"; the spec gives no k: from the start
     (20, 1, 1, 3000, 1, None),
     (20, 1, 5, 3000, 11, 0.82),
     (20, 1, 10, 3000, 27, 0.40),
@@ -182,9 +230,14 @@ G3 = [
 ]
 
 
-@pytest.mark.parametrize("case", G3, ids=[f"{s}m-{f}fl-k{k}-W{w}" for s, f, k, w, *_ in G3])
-def test_g3_water_on_isolated_building(case):
-    side, floors, k, water, want_t, want_fuel = case
+G3_FUEL_DEVIATIONS = {  # (side, floors, k, W): how sim_lite differs (README, fidelity)
+    (20, 1, 1, 1000): "at W = 1000 the fire is put out as late as the server's (step 62–67 vs 50–61) but "
+                      "with 0.17–0.29 of its fuel left instead of ≈ 0.1",
+}
+
+
+def _g3_outcome(side: int, floors: int, k: int, water: int) -> tuple[int | None, float]:
+    """Median over 3 seeds of (first step at code 5–7 or None, fuel fraction left then)."""
     outcomes = []
     for seed in range(3):
         m = world_model(isolated(side, floors, 0), seed)
@@ -196,13 +249,29 @@ def test_g3_water_on_isolated_building(case):
                 out = (t, float(m.fuel_fraction[0]))
                 break
         outcomes.append(out)
+    return sorted(outcomes, key=lambda o: (o[0] is None, o[0]))[1]
+
+
+@pytest.mark.parametrize("case", G3, ids=[f"{s}m-{f}fl-k{k}-W{w}" for s, f, k, w, *_ in G3])
+def test_g3_water_on_isolated_building(case):
+    side, floors, k, water, want_t, _ = case
+    t, _fuel = _g3_outcome(side, floors, k, water)
     if want_t is None:
-        assert all(t is None for t, _ in outcomes), f"extinguished at {outcomes}, the server never managed"
-        return
-    t, fuel = sorted(outcomes, key=lambda o: (o[0] is None, o[0]))[1]
-    assert timing_ok(t, want_t), f"extinguished at {t}, server {want_t}"
-    if want_fuel is not None:
-        assert fuel == pytest.approx(want_fuel, abs=0.06 if want_t < 60 else 0.2)
+        assert t is None, f"extinguished at {t}, the server never managed"
+    else:
+        assert timing_ok(t, want_t), f"extinguished at {t}, server {want_t}"
+
+
+G3_FUEL = [pytest.param(*c, id=f"{c[0]}m-{c[1]}fl-k{c[2]}-W{c[3]}",
+                        marks=[known_deviation(G3_FUEL_DEVIATIONS[c[:4]])] if c[:4] in G3_FUEL_DEVIATIONS else [])
+           for c in G3 if c[5] is not None]
+
+
+@pytest.mark.parametrize("side,floors,k,water,want_t,want_fuel", G3_FUEL)
+def test_g3_fuel_left_when_put_out(side, floors, k, water, want_t, want_fuel):
+    """The fuel fraction left when the fire is put out, within 0.06 of the server's."""
+    _t, fuel = _g3_outcome(side, floors, k, water)
+    assert fuel == pytest.approx(want_fuel, abs=0.06)
 
 
 # ------------------------------------------------------------------------------------ G4 / G5 helpers
@@ -224,9 +293,27 @@ def free_burn(city, ignite_id: int, checkpoints: tuple[int, ...], seeds: range, 
     return out
 
 
+def spread_window(ours: list[int]) -> tuple[float, float]:
+    """Our seed mean ± (2 sample sd + max(2, 20 %)): the mean and the sd settle as seeds are added, so the window
+    does not widen with the seed count (a min–max range would)."""
+    m = float(np.mean(ours))
+    s = float(np.std(ours, ddof=1)) if len(ours) > 1 else 0.0
+    band = 2.0 * s + max(2.0, 0.2 * m)
+    return m - band, m + band
+
+
 def within_spread(spec: int, ours: list[int]) -> bool:
-    lo, hi = min(ours), max(ours)
-    return lo - max(2, 0.2 * lo) <= spec <= hi + max(2, 0.2 * hi)
+    """The server's single run lies within our `spread_window`."""
+    lo, hi = spread_window(ours)
+    return lo <= spec <= hi
+
+
+def test_the_map_window_does_not_widen_with_more_seeds():
+    draws = np.random.default_rng(0).poisson(20, 4000).tolist()
+    widths = {n: np.subtract(*spread_window(draws[:n])[::-1]) for n in (8, 64, 4000)}
+    ranges = {n: max(draws[:n]) - min(draws[:n]) for n in (8, 64, 4000)}
+    assert max(widths.values()) <= 1.4 * min(widths.values()), widths
+    assert ranges[4000] >= 1.5 * ranges[8], ranges  # what a min-max window would have done
 
 
 # --------------------------------------------------------------------------------------------- G4
