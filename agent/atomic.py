@@ -7,13 +7,24 @@ so a crash leaves either the old file or the new one, never a torn one.
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+
+def _new_temp(directory: Path, prefix: str, suffix: str) -> Path:
+    """Create an empty file with a fresh name in `directory`, mode 0666 less the process umask — the kernel
+    applies the umask, as for open(), so the umask is never read (reading it means setting it, process-wide)."""
+    for _ in range(100):
+        candidate = directory / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            fd = os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return candidate
+    raise FileExistsError(f"no free temporary name in {directory}")
 
 
 @contextmanager
@@ -24,10 +35,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str = ".tmp") -> Iterator[
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the permissions open() would
-    os.close(fd)
-    tmp = Path(tmp_name)
+    tmp = _new_temp(path.parent, f".{path.name}.", suffix)
     try:
         yield tmp
         with open(tmp, "rb+") as fh:
