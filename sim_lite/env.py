@@ -49,7 +49,7 @@ import numpy as np
 from agent.decision.reward import RewardParts, step_reward
 from agent.fireview import FireConfig, FireView, on_fire
 from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
-from sim_lite.city import HYDRANT, REFUGE, City
+from sim_lite.city import HYDRANT, REFUGE, City, Scenario
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
 from sim_lite.rcrs_cfg import read_cfgs
@@ -130,6 +130,7 @@ class FireEnv:
         ignite_at: dict[int, Sequence[int]] | None = None,
         civilians_walk: bool = False,
         rng: np.random.Generator | None = None,
+        scenario: Scenario | None = None,
     ) -> None:
         """`extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
         walking-speed spread drawn at reset (the kernel's is 100; 0 keeps every brigade at 42 m/step).
@@ -139,7 +140,8 @@ class FireEnv:
         nearest refuge (the sample civilian agent's rule, `sim_lite.civilians.CivilianWalk`); off by default.
         `collapse`: the collapse simulator's earthquake at t = 1 and its injuries at t = 2; off by default
         because it does not depend on fire fighting. `rng`: the generator a `reset()` without seed draws from
-        (default: seeded with 0, so every run is reproducible)."""
+        (default: seeded with 0, so every run is reproducible). `scenario`: fires, civilians and brigade starts
+        to use instead of `city.scenario` (the city itself is never changed, so several envs can share it)."""
         if profile not in PROFILES:
             raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
         if steps < 1:
@@ -166,7 +168,8 @@ class FireEnv:
         self._refuge_mask = city.building_urn == REFUGE
         self._hydrant_nodes = np.flatnonzero(city.road_urn == HYDRANT) + city.n_buildings
         self._scorer = Scorer(self.static.total_area, city.importance)
-        scen = city.scenario
+        scen = city.scenario if scenario is None else scenario
+        self.scenario = scen
         self._start_fires = [city.building_index(b) for b in (*scen.fires, *extra_fires)]
         starts = [self.graph.node(a) for a in scen.fire_brigades]
         self.n_brigades = len(starts) if n_brigades is None else int(n_brigades)

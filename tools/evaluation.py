@@ -203,7 +203,7 @@ class Case:
     scenario: str
     index: int  # seed index within the scenario, 0-based
     seed: int
-    city: City  # may be shared by several cases: `placement` is applied to it when the case runs
+    city: City  # may be shared by several cases: the env gets `placement`, the city is never changed
     placement: Scenario
     fire_config: FireConfig
     steps: int
@@ -303,8 +303,7 @@ class Outcome:
 def run_case(case: Case, strategies: Sequence[str], table: QTable | None,
              on_end: Callable[[Case, str, FireEnv], None] | None = None) -> list[Outcome]:
     """Every strategy on one case, same episode seed (paired comparison)."""
-    case.city.scenario = case.placement  # the env reads the scenario once, when it is built
-    env = make_env(case.city, n_brigades=len(case.placement.fire_brigades),
+    env = make_env(case.city, scenario=case.placement, n_brigades=len(case.placement.fire_brigades),
                    fire_config=case.fire_config, steps=case.steps)
     out = []
     for name in strategies:

@@ -83,7 +83,6 @@ from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
 from sim_lite.env import EpisodeResult, FireEnv, run_episode
 from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
-from sim_lite.ignition import ignitable
 from sim_lite.procgen import CityOptions, generate_city
 
 log = logging.getLogger(__name__)
@@ -303,19 +302,21 @@ class LessonMap:
     variant: int = 0
 
     def env(self) -> FireEnv:
-        """An env of this city with the placement as its scenario (the env reads the scenario when built,
-        so several placements can share one `City` and its cached fire precomputation)."""
+        """An env of this city with the placement as its scenario, handed to the env (the shared `City` is not
+        changed, so several placements share it and its cached fire precomputation). Fires of later steps are
+        the env's staged ignitions (`FireEnv(ignite_at=...)`)."""
         city, placement = self.city, self.placement
         ids = city.building_ids
         first = dict(placement.ignite_at).get(0, ())
-        city.scenario = replace(
+        scenario = replace(
             city.scenario,
             fires=tuple(int(ids[b]) for b in first),
             civilians=tuple(int(ids[c]) for c in placement.civilians),
             fire_brigades=tuple(int(city.road_ids[r]) for r in placement.brigade_roads),
         )
-        return make_env(city, n_brigades=self.spec.n_brigades, fire_config=self.spec.fire_config(),
-                        steps=self.spec.steps)
+        late = {d: list(v) for d, v in placement.ignite_at if d > 0}
+        return make_env(city, scenario=scenario, n_brigades=self.spec.n_brigades,
+                        fire_config=self.spec.fire_config(), steps=self.spec.steps, ignite_at=late or None)
 
 
 def training_city_options(blocks: tuple[int, int]) -> CityOptions:
@@ -493,22 +494,11 @@ class HeldStrategy:
 
 def play_episode(lesson_map: LessonMap, strategy: Any, seed: int) -> EpisodeResult:
     """One episode of a lesson map with a strategy or a learning `QPolicy` (`sim_lite.env.run_episode`),
-    plus the lesson's staged start: fires listed for step d > 0 are lit just before step d, and before
-    `hold_until` the brigades neither act nor learn."""
-    placement = lesson_map.placement
-    env = lesson_map.env()
-    late = {d: np.asarray(v, dtype=np.int64) for d, v in placement.ignite_at if d > 0}
-
-    def ignite_late(view: Any, info: dict) -> None:
-        idx = late.get(view.time + 1)
-        if idx is not None:
-            idx = idx[ignitable(view.fieryness[idx], env.city.inflammable[idx])]
-            if idx.size:
-                env.fire.ignite(idx)
-
-    hold = placement.hold_until
+    plus the lesson's staged start: fires listed for step d > 0 are lit just before step d (the env's
+    `ignite_at`), and before `hold_until` the brigades neither act nor learn."""
+    hold = lesson_map.placement.hold_until
     played = HeldStrategy(strategy, hold) if hold > 0 else strategy
-    return run_episode(env, played, seed, on_step=ignite_late if late else None)
+    return run_episode(lesson_map.env(), played, seed)
 
 
 def episode_score(result: EpisodeResult) -> float:

@@ -160,3 +160,21 @@ def test_lesson_episodes_bound_the_lesson_whatever_the_convergence_rule():
     res = training.train_on_maps(QTable.zeros(), maps, spec, training.Hyperparameters(), converges_at_once,
                                  np.random.default_rng(0), epsilon=1.0)
     assert len(res.episodes) == 5 and res.converged_at == 2
+
+
+def test_a_lesson_fire_scheduled_for_step_1_is_lit():
+    """Staged ignitions are the env's (`FireEnv(ignite_at=...)`), so a fire due before step 1 burns too (the
+    old per-step callback only ever lit fires due at step 2 and later), and the shared city is left alone."""
+    spec = training.lesson_spec(2)
+    m = training.build_lesson(spec, 0)[0]
+    first = m.placement.ignite_at[0][1][0]
+    other = next(b for b in range(m.city.n_buildings) if b != first and m.city.code[b] == 0
+                 and np.hypot(*(m.city.building_xy[b] - m.city.building_xy[first])) > 60000)
+    staged = replace(m.placement, ignite_at=((0, (first,)), (1, (other,))), hold_until=8)
+    before = m.city.scenario
+    lm = training.LessonMap(spec, m.index, m.city, staged)
+    env = lm.env()
+    env.reset(seed=0)
+    env.step([None] * env.n_brigades)
+    assert env.last_view.fieryness[other] > 0  # lit before step 1, burning after it
+    assert m.city.scenario is before  # the env got the placement; the city was not changed
