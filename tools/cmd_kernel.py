@@ -142,8 +142,17 @@ def _run_scenario(args: argparse.Namespace) -> int:
     from tools.kernel.scenario import check_scenario, generate_fire_scenario, write_scenario
     from tools.kernel.scenarios import spec_for
 
+    from sim_lite.gml import MapError, resolve_map_files
+    from tools.datapaths import DataNotFoundError, find_map
+
     path = Path(args.map)
-    gml = path if path.suffix == ".gml" else path / "map" / "map.gml"
+    if path.suffix == ".gml":
+        gml = path
+    else:  # a map directory or a map name (the shipped maps hold map.gml.xz)
+        try:
+            gml, _ = resolve_map_files(find_map(args.map))
+        except (DataNotFoundError, MapError) as exc:
+            raise UsageError(f"--map: {exc}") from None
     name = (gml.parent.parent if gml.parent.name == "map" else gml.parent).name
     try:
         areas = read_map_areas(gml)

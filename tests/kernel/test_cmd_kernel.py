@@ -47,7 +47,18 @@ def test_kernel_scenario_writes_a_valid_scenario(tmp_path, maps_dir, capsys):
 
 def test_kernel_scenario_on_a_missing_map_is_a_usage_error(tmp_path, capsys):
     assert main(["kernel-scenario", "--map", str(tmp_path), "-o", str(tmp_path / "x.xml")]) == 2
+    assert "no map/map.gml" in capsys.readouterr().err
+    assert main(["kernel-scenario", "--map", str(tmp_path / "map.gml"), "-o", str(tmp_path / "x.xml")]) == 2
     assert "map.gml: file not found" in capsys.readouterr().err
+
+
+def test_kernel_scenario_takes_a_shipped_map_by_name(tmp_path, capsys):
+    assert main(["kernel-scenario", "--map", "test", "-o", str(tmp_path / "x.xml"), "--seed", "6"]) == 0
+    capsys.readouterr()
+    from tools.kernel.scenarios import shipped_path
+
+    # Our shipped test-map scenario is what this command made from the map with its per-map defaults, seed 6.
+    assert read_scenario(tmp_path / "x.xml") == read_scenario(shipped_path("test"))
 
 
 @pytest.mark.parametrize("argv", [["kernel", "--help"], ["kernel-scenario", "--help"], ["bench", "kernel", "--help"]])

@@ -54,3 +54,35 @@ def test_paper_scenarios_place_fires_near_and_far():
             civ = xy[city.building_index(sc.civilians[0])]
             d = sorted(float(((xy[city.building_index(f)] - civ) ** 2).sum() ** 0.5) for f in sc.fires)
             assert d[layout.near - 1] < 0.5 * d[-1], "near fires must be much closer than the far one"
+
+
+def test_one_case_has_no_interval_and_a_tie_names_no_winner(capsys):
+    """A single case prints its score with "1 case, no interval" rather than a [x, x] interval."""
+    assert cli.main(["evaluate", "--no-qtable", "--scenarios", "test-3fires", "--strategies", "adf", "random",
+                     "--seeds", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "(1 case, no interval)" in captured.out and "[" not in captured.out.split("|---|")[-1]
+    # Both strategies put the test map's fires out alike: the progress line says so instead of naming a "best".
+    assert "all 2 strategies tie at 1.993" in captured.err and "best" not in captured.err
+
+
+def test_interval_cell():
+    assert evaluation.interval_cell(evaluation.mean_ci95([1.0])) == "1.000 (1 case, no interval)"
+    assert evaluation.interval_cell(evaluation.mean_ci95([1.0, 3.0]), signed=True).startswith("+2.000 [")
+
+
+def test_score_bars_never_draw_an_interval_below_zero(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    seen = {}
+    real = matplotlib.axes.Axes.bar
+
+    def bar(self, x, height, *a, yerr=None, **k):
+        seen["low"] = [h - e for h, e in zip(height, yerr[0], strict=True)]
+        return real(self, x, height, *a, yerr=yerr, **k)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "bar", bar)
+    from tools import plots
+
+    plots.score_bars(tmp_path / "s.png", "x", [("adf", 0.4, -0.2, 1.0), ("random", 1.0, 0.5, 1.5)])
+    assert seen["low"] == [0.0, 0.5]

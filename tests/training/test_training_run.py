@@ -75,6 +75,14 @@ def test_shipped_table_is_made_by_the_default_recipe():
     assert shipped == training.RECIPE.to_json()
 
 
+def test_the_summary_table_names_its_columns(tmp_path, capsys):
+    assert cli.main(["train", "--lessons", "1", "--out", str(tmp_path / "q.npz"), *SHORT]) == 0
+    out = capsys.readouterr().out
+    assert "| lesson | name | episodes | converged | mean episode score, last 2 episodes | seconds |" in out
+    row = next(line for line in out.splitlines() if line.startswith("| 1 |"))
+    assert row.split("|")[4].strip() in ("yes", "no (stopped at the cap of 6)")
+
+
 def test_same_seed_same_table(tmp_path, capsys):
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     for path in (a, b):
