@@ -159,3 +159,30 @@ def test_resume_refuses_other_settings_and_a_missing_checkpoint(tmp_path, capsys
     err = capsys.readouterr().err
     assert "hyperparameters.gamma: checkpoint 0.99, now 0.5" in err and "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_train_killed_with_sigkill_leaves_the_old_table_and_resumes(tmp_path):
+    """kill -9 (no handler runs) once the first lesson is checkpointed: --out is still the old file."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "q.npz"
+    out.write_bytes(b"old")
+    argv = [sys.executable, "-m", "tools.cli", "train", "--lessons", "1-3", "--out", str(out), *SHORT]
+    proc = subprocess.Popen(argv, cwd=Path(__file__).resolve().parents[2], stderr=subprocess.DEVNULL)
+    checkpoint = train_checkpoint.checkpoint_path(out)
+    deadline = time.monotonic() + 120
+    while not checkpoint.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    if proc.returncode == -signal.SIGKILL and checkpoint.exists():
+        assert out.read_bytes() == b"old"
+        QTable.load(checkpoint)  # whole: written atomically
+        done = subprocess.run([*argv, "--resume"], cwd=Path(__file__).resolve().parents[2], capture_output=True)
+        assert done.returncode == 0, done.stderr
+    assert QTable.load(out).provenance["lessons_requested"] == [1, 2, 3]  # the new complete table
