@@ -137,13 +137,12 @@ def _add_scenario_arguments(p: argparse.ArgumentParser) -> None:
 def _run_scenario(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
+    from sim_lite.gml import MapError, resolve_map_files
+    from tools.datapaths import DataNotFoundError, find_map
     from tools.kernel import KernelError
     from tools.kernel.gmlmap import read_map_areas
     from tools.kernel.scenario import check_scenario, generate_fire_scenario, write_scenario
     from tools.kernel.scenarios import spec_for
-
-    from sim_lite.gml import MapError, resolve_map_files
-    from tools.datapaths import DataNotFoundError, find_map
 
     path = Path(args.map)
     if path.suffix == ".gml":
