@@ -26,13 +26,14 @@ def test_sim_run_human_output(maps_dir, capsys) -> None:
     assert main(["sim", "run", "--map", str(maps_dir / "test"), "--strategy", "extinguish_easiest",
                  "--ignite", "254", "--steps", "30"]) == 0
     text = capsys.readouterr().out
-    assert "legacy score" in text and "RSL21 score" in text and "fieryness 0-8" in text
+    assert "legacy score" in text and "RSL21 score" in text
+    assert "buildings by fieryness: unburnt (0) " in text and "burnt out (8) " in text
 
 
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--map", "no-such-map", "--strategy", "adf"], "not found"),
+        (["--map", "no-such-map", "--strategy", "adf"], "not a map directory nor a known map name"),
         (["--strategy", "nope"], "unknown strategy"),
         (["--strategy", "adf", "--ignite", "12345678"], "not a building"),
         (["--qtable", "missing.json"], "Q-table"),

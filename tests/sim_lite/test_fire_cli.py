@@ -48,7 +48,9 @@ def test_table_output_and_checkpoints(maps_dir, capsys):
     assert code == 0
     lines = out.strip().splitlines()
     assert lines[0].startswith("map test: 37 buildings")
-    assert [ln.split()[:2] for ln in lines[2:]] == [["0", "10"], ["0", "30"]]
+    assert lines[1] == "buildings per fieryness code at each checkpoint:"
+    assert lines[2].split()[:4] == ["seed", "step", "0", "unburnt"]
+    assert [ln.split()[:2] for ln in lines[3:]] == [["0", "10"], ["0", "30"]]
 
 
 @pytest.mark.parametrize(
