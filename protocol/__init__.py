@@ -55,7 +55,7 @@ Errors (`protocol.errors`) — everything malformed raises a ProtocolError namin
   ProtocolError > FrameError, MessageError > (DecodeError, EncodeError), ConfigError (also a KeyError),
   TraceError
 
-Traces (`protocol.trace`) — the ``rcrs-trace/1`` format of ../shared/traces/README.md
+Traces (`protocol.trace`) — the ``rcrs-trace/1`` format (protocol/data/traces/README.md)
   read_trace(path, recover=False) -> Trace(header, frames, partial)   iter_trace(path) -> frames lazily
   TraceFrame(seq, t, dir, data)        data = exact frame bytes incl. length prefix; ``payload``
   TraceWriter(path, map=..., client=..., kernel=..., recorded=ISO-time)   ``write_frame(dir, data, t)``,

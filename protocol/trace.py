@@ -1,4 +1,4 @@
-"""The `rcrs-trace/1` file format (../shared/traces/README.md): reader and incremental writer.
+"""The `rcrs-trace/1` file format (protocol/data/traces/README.md): reader and incremental writer.
 
 A trace is gzip-compressed JSON Lines. Line 1 is a header object (``"format": "rcrs-trace/1"``, map,
 client, kernel, recorded, framing); every later line is one frame

@@ -198,7 +198,7 @@ class Civilians:
         self.damage = np.where(self.hp > 0, np.floor(d.sum(axis=1) + 0.5).astype(np.int64), 0)
 
 
-# Civilians walk far slower than rescue agents: in the recorded test-map kernel runs (../shared/traces,
+# Civilians walk far slower than rescue agents: in the recorded test-map kernel runs (protocol/data/traces,
 # test-civilian-1..5) the sample civilians' longest step along their POSITION_HISTORY is 9.5–11.1 m.
 CIVILIAN_MM_PER_STEP = 10000.0
 

@@ -27,7 +27,7 @@ from protocol import (
 from protocol.trace import TO_AGENT, TO_KERNEL, Trace
 from protocol.tracecheck import check_trace
 
-FIRE_BRIGADE_ID = 210552869  # from ../shared/traces/README.md
+FIRE_BRIGADE_ID = 210552869  # from protocol/data/traces/README.md
 
 
 def test_every_frame_of_every_trace_round_trips(traces: dict[str, Trace]) -> None:
