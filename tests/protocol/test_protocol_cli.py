@@ -53,7 +53,7 @@ def test_trace_check_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture) 
 
 def test_trace_check_skips_non_trace_files_of_a_glob(tmp_path: Path, trace_files: list[Path],
                                                      capsys: pytest.CaptureFixture) -> None:
-    readme = tmp_path / "README.md"  # what `trace check ../shared/traces/*` also picks up
+    readme = tmp_path / "README.md"  # what `trace check protocol/data/traces/*` also picks up
     readme.write_text("# traces")
     assert main(["trace", "check", "-q", str(readme), str(trace_files[0])]) == 0
     captured = capsys.readouterr()

@@ -1,4 +1,4 @@
-"""sim_lite's brigades against the recorded kernel runs (../shared/traces, test map).
+"""sim_lite's brigades against the recorded kernel runs (protocol/data/traces, test map).
 
 - The walking rate: the longest single-step walk of the rescue agents along their POSITION_HISTORY is the
   traffic simulator's free-path rate, which `MOVE_MM_PER_STEP` (0.7 m/s × 60 s) must match; civilians likewise
