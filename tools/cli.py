@@ -8,9 +8,11 @@ for every command it provides, so adding a command never means editing this file
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import pkgutil
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +38,33 @@ def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.
         return QTable.load(path)
     except QTableError as exc:  # QTable.load reports every OSError as a QTableError too
         raise UsageError(str(exc)) from None
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """While the block runs, SIGTERM (`kill`) is handled like Ctrl-C: a KeyboardInterrupt the command turns
+    into "interrupted; what was kept where" instead of dying with nothing said."""
+    def interrupt(signum, frame):  # noqa: ANN001, ARG001 - the signal module's handler signature
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def interruptible(run: Run) -> Run:
+    """`run` with SIGTERM handled like Ctrl-C (`terminate_as_interrupt`), for commands that keep a checkpoint."""
+    def wrapped(args: argparse.Namespace) -> int | None:
+        with terminate_as_interrupt():
+            return run(args)
+
+    return wrapped
 
 
 def port_number(text: str) -> int:

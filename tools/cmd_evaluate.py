@@ -18,7 +18,7 @@ from pathlib import Path
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
 from tools import datapaths, evaluation
-from tools.cli import UsageError, load_qtable
+from tools.cli import UsageError, interruptible, load_qtable
 from tools.progress import StatusLine
 
 
@@ -197,4 +197,4 @@ def _ci(s: evaluation.Summary) -> tuple[float, float, float]:
 
 def register(cli) -> None:
     cli.command("evaluate", help="seed Table 1 in sim_lite: a Q-table against the fixed strategies",
-                add_arguments=add_arguments, run=run)
+                add_arguments=add_arguments, run=interruptible(run))

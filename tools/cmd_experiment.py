@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from tools import experiment_checkpoint, experiments
-from tools.cli import UsageError, load_qtable
+from tools.cli import UsageError, interruptible, load_qtable
 from tools.cmd_train import add_learning_arguments, hyper_from
 from tools.progress import StatusLine
 
@@ -136,4 +136,4 @@ def _journal(args: argparse.Namespace, hyper, expert):  # noqa: ANN001
 def register(cli) -> None:
     cli.command("experiment expert-vs-newbie",
                 help="seed Table 3: episodes to convergence of a lessons 1-5 table vs a zero table",
-                add_arguments=add_arguments, run=run)
+                add_arguments=add_arguments, run=interruptible(run))

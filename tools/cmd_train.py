@@ -22,7 +22,7 @@ from agent.atomic import atomic_path
 from agent.decision.qtable import QTable
 from agent.decision.reward import READINGS
 from tools import training
-from tools.cli import UsageError, load_qtable
+from tools.cli import UsageError, interruptible, load_qtable
 from tools.progress import StatusLine
 
 DEFAULT_OUT = "qtable-trained.npz"
@@ -279,4 +279,4 @@ def run(args: argparse.Namespace) -> int:
 
 def register(cli) -> None:
     cli.command("train", help="train the Q-table lesson by lesson in sim_lite (seed §4.4)",
-                add_arguments=add_arguments, run=run)
+                add_arguments=add_arguments, run=interruptible(run))

@@ -162,8 +162,10 @@ def test_resume_refuses_other_settings_and_a_missing_checkpoint(tmp_path, capsys
 
 
 @pytest.mark.slow
-def test_train_killed_with_sigkill_leaves_the_old_table_and_resumes(tmp_path):
-    """kill -9 (no handler runs) once the first lesson is checkpointed: --out is still the old file."""
+@pytest.mark.parametrize("signame", ["SIGKILL", "SIGTERM"])
+def test_train_killed_leaves_the_old_table_and_resumes(tmp_path, signame):
+    """kill -9 (no handler runs) or kill (handled like Ctrl-C) once the first lesson is checkpointed: --out is
+    still the old file, the checkpoint is whole, and --resume ends with the complete table."""
     import os
     import signal
     import subprocess
@@ -173,16 +175,22 @@ def test_train_killed_with_sigkill_leaves_the_old_table_and_resumes(tmp_path):
     out = tmp_path / "q.npz"
     out.write_bytes(b"old")
     argv = [sys.executable, "-m", "tools.cli", "train", "--lessons", "1-3", "--out", str(out), *SHORT]
-    proc = subprocess.Popen(argv, cwd=Path(__file__).resolve().parents[2], stderr=subprocess.DEVNULL)
+    repo = Path(__file__).resolve().parents[2]
+    proc = subprocess.Popen(argv, cwd=repo, stderr=subprocess.PIPE, text=True)
     checkpoint = train_checkpoint.checkpoint_path(out)
     deadline = time.monotonic() + 120
     while not checkpoint.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    if proc.returncode == -signal.SIGKILL and checkpoint.exists():
+    sig = getattr(signal, signame)
+    os.kill(proc.pid, sig)
+    err = proc.communicate()[1]
+    if proc.returncode != 0:  # killed before it completed (the usual case)
         assert out.read_bytes() == b"old"
         QTable.load(checkpoint)  # whole: written atomically
-        done = subprocess.run([*argv, "--resume"], cwd=Path(__file__).resolve().parents[2], capture_output=True)
+        if sig == signal.SIGTERM:
+            assert proc.returncode == 130 and str(checkpoint) in err and "Traceback" not in err
+        else:
+            assert proc.returncode == -signal.SIGKILL
+        done = subprocess.run([*argv, "--resume"], cwd=repo, capture_output=True)
         assert done.returncode == 0, done.stderr
     assert QTable.load(out).provenance["lessons_requested"] == [1, 2, 3]  # the new complete table
