@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
-from tools import evaluation
-from tools.cli import UsageError, load_qtable
+from tools import datapaths, evaluation
+from tools.cli import UsageError, interruptible, load_qtable
 from tools.progress import StatusLine
 
 
@@ -38,13 +39,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--first-seed", type=int, default=0,
                    help="index of the first case (default 0); cases are numbered per scenario, disjoint sets "
                         "of indices give disjoint held-out cities")
-    p.add_argument("--map", type=Path, action="append", default=[], metavar="DIR",
-                   help="also evaluate on this RCRS map directory (scenarios <dirname>-3fires, -4fires); repeatable")
-    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
+    p.add_argument("--map", action="append", default=[], metavar="DIR",
+                   help="also evaluate on this RCRS map directory or map name (scenarios <name>-3fires, -4fires); repeatable")
+    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default: the maps the package ships)")
     p.add_argument("--brigades", type=int, default=2, help="fire brigades per case (default 2)")
     p.add_argument("--png-dir", type=Path, metavar="DIR",
                    help="end-of-run city pictures per scenario and strategy (first seed), and score bars")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...]}')
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="also write that JSON object to FILE (atomically, when every case is done)")
+    p.add_argument("--checkpoint", type=Path, metavar="FILE",
+                   help="journal of finished cases, kept until the run completes (default OUT.checkpoint.jsonl, "
+                        "or ./evaluate.checkpoint.jsonl without --out)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from its checkpoint journal (same options as that run)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
@@ -56,9 +64,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--seeds must be ≥ 1 and --first-seed ≥ 0")
     if args.brigades < 1:
         raise UsageError("--brigades must be ≥ 1")
-    for d in args.map:
-        if not (d / "map" / "map.gml").is_file() and not (d / "map.gml").is_file():
-            raise UsageError(f"--map {d}: no map/map.gml there (an RCRS map directory holds map/ and config/)")
+    try:
+        args.map = [datapaths.find_map(d) for d in args.map]
+    except datapaths.DataNotFoundError as exc:
+        raise UsageError(f"--map: {exc}") from None
     table = None
     if not args.no_qtable:
         table = load_qtable(args.qtable or default_qtable())
@@ -81,12 +90,26 @@ def run(args: argparse.Namespace) -> int:
     total = len(scenarios) * args.seeds
     done = [0]
     status = StatusLine(not args.quiet)
+    journal = _journal(args, table, scenarios, names)
 
     def on_case(case: evaluation.Case, outcomes: list) -> None:
         done[0] += 1
-        best = max(outcomes, key=lambda o: o.score)
-        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
-                    f"{best.score:.3f}", force=done[0] == total)
+        key = _case_key(case)
+        if key not in journal.units:
+            journal.add(key, [{"strategy": o.strategy, "seed": o.seed, "score": o.score} for o in outcomes])
+        top = max(o.score for o in outcomes)
+        leaders = [o.strategy for o in outcomes if o.score == top]
+        best = (f"all {len(leaders)} strategies tie at {top:.3f}" if len(leaders) == len(outcomes)
+                else f"best {', '.join(leaders)} {top:.3f}")
+        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: {best}",
+                    force=done[0] == total)
+
+    def finished(case: evaluation.Case) -> list | None:
+        rows = journal.units.get(_case_key(case))
+        if rows is None:
+            return None
+        return [evaluation.Outcome(case.scenario, r["strategy"], int(r["seed"]), float(r["score"]), None)
+                for r in rows]
 
     pictures: list[Path] = []
 
@@ -103,11 +126,24 @@ def run(args: argparse.Namespace) -> int:
     try:
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
                                  extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
-                                 on_case=on_case, on_end=on_end)
+                                 on_case=on_case, on_end=on_end, finished=finished)
     except (MapError, FileNotFoundError, ValueError) as exc:
+        journal.close(complete=False)
         raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        status.end()
+        journal.close(complete=False)
+        kept = (f"{len(journal.units)} finished cases are in {journal.path}; continue with the same options and "
+                "--resume") if journal.units else "no case had finished"
+        print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
+        return 130
     finally:
         status.end()
+    if args.out is not None:
+        from agent.atomic import atomic_write
+
+        atomic_write(args.out, json.dumps(ev.results_json()) + "\n")
+    journal.close(complete=True)
     if args.png_dir is not None:
         from tools import plots
 
@@ -131,10 +167,34 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _case_key(case: evaluation.Case) -> str:
+    return f"{case.scenario}/{case.index}"
+
+
+def _journal(args: argparse.Namespace, table, scenarios: list[str], names: list[str]):  # noqa: ANN001
+    """The run's checkpoint journal (`tools.journal`): resumed with --resume, else a fresh one."""
+    import hashlib
+
+    from tools.journal import Journal, JournalError
+
+    path = args.checkpoint or (args.out.with_name(args.out.name + ".checkpoint.jsonl") if args.out
+                               else Path("evaluate.checkpoint.jsonl"))
+    settings = {"qtable": None if table is None else hashlib.sha256(table.values.tobytes()).hexdigest()[:16],
+                "scenarios": scenarios, "strategies": names, "seeds": args.seeds, "first_seed": args.first_seed,
+                "brigades": args.brigades, "maps": str(args.maps) if args.maps else None,
+                "map": [str(d) for d in args.map]}
+    if not args.resume:
+        return Journal(path, settings)
+    try:
+        return Journal.resume(path, settings)
+    except JournalError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def _ci(s: evaluation.Summary) -> tuple[float, float, float]:
     return s.mean, s.lo, s.hi
 
 
 def register(cli) -> None:
     cli.command("evaluate", help="seed Table 1 in sim_lite: a Q-table against the fixed strategies",
-                add_arguments=add_arguments, run=run)
+                add_arguments=add_arguments, run=interruptible(run))
