@@ -14,7 +14,6 @@ STEP_P50_TARGET_MS = 0.3
 SAKAE_BUILD_TARGET_MS = 30.0
 #: Issue 17: 12 brigades in one process must answer a Sakae step well inside the 60 ms think time.
 TEAM_STEP_P99_TARGET_MS = 30.0
-TEAM_TRACE = REPO / "tests" / "agent" / "data" / "sakae-team"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--passes", type=int, default=5, help="passes over each trace (default 5)")
     p.add_argument("--strategy", default="extinguish_nearest_to_me", help="target strategy to decide with")
     p.add_argument("--no-sakae", action="store_true", help="skip the synthesised Sakae world")
-    p.add_argument("--team-trace", type=Path, default=TEAM_TRACE,
+    p.add_argument("--team-trace", type=Path, default=None,
                    help="a recorded team (connect --record DIR) to replay step by step in one world "
                         "(default: the shipped Sakae fire-era team of 12)")
     p.add_argument("--team-steps", type=int, metavar="N", help="replay only the team's first N steps (default all)")
@@ -41,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.traces is None:
         args.traces = datapaths.traces_dir()
+    if args.team_trace is None:
+        args.team_trace = datapaths.team_trace_dir()
     if args.strategy not in STRATEGY_NAMES or args.strategy == "random":
         raise UsageError(f"strategy must be one of {', '.join(n for n in STRATEGY_NAMES if n != 'random')}")
     if not args.traces.is_dir():

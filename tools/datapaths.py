@@ -35,6 +35,11 @@ def traces_dir() -> Path:
     return Path(protocol.__file__).resolve().parent / "data" / "traces"
 
 
+def team_trace_dir() -> Path:
+    """A recorded team of 12 brigades on Sakae fire-era (`protocol/data/traces/sakae-team`), for `bench agent`."""
+    return traces_dir() / "sakae-team"
+
+
 def shared_dir() -> Path | None:
     """Development data: `$FIREBRIGADE_SHARED`, else `../shared` beside a source checkout; None if absent."""
     env = os.environ.get("FIREBRIGADE_SHARED")

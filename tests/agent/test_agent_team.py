@@ -1,10 +1,9 @@
-"""A team of twelve on Sakae (the recorded team in tests/agent/data/sakae-team): shortest paths without a
+"""A team of twelve on Sakae (the recorded team in protocol/data/traces/sakae-team): shortest paths without a
 whole tree per query, the civilian index, the do-nothing baseline, and the team-step replay of the bench."""
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import fb_worlds as worlds
 import numpy as np
@@ -18,9 +17,10 @@ from protocol.messages import KAConnectOK, decode_message
 from protocol.trace import read_trace
 from protocol.urn import EntityURN as E
 from protocol.urn import PropertyURN as P
+from tools import datapaths
 from tools.agent_bench import team_traces, time_team_steps
 
-TEAM = Path(__file__).parent / "data" / "sakae-team"
+TEAM = datapaths.team_trace_dir()
 
 
 @pytest.fixture(scope="module")
