@@ -29,9 +29,10 @@ def _kernel(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess:
 
 def test_a_connect_time_the_kernel_cannot_keep_fails_the_run_with_one_line(tmp_path):
     done = _kernel(tmp_path, "--connect-time", "1000", "--then", "sleep 100000")
-    assert done.returncode == 1 and done.stdout == ""
+    assert done.returncode == 1 and done.stdout == "", done.stderr[-2000:]
     errors = [line for line in done.stderr.splitlines() if line.startswith("firebrigade kernel: error:")]
-    assert len(errors) == 1 and "joined at step" in errors[0] and "--connect-time 1000 ms is too short" in errors[0]
+    assert len(errors) == 1, done.stderr[-2000:]
+    assert "joined at step" in errors[0] and "--connect-time 1000 ms is too short" in errors[0], errors[0]
 
 
 def test_a_normal_run_carries_the_kernels_count_of_missed_brigade_steps(tmp_path):
