@@ -186,7 +186,7 @@ class FireView:
     """One step's view of the fire world, as a brigade (or the team of brigades) knows it.
 
     Dynamic building arrays are aligned with `static`. Unknown values (a building never seen by the
-    live agent) are reported as UNBURNT / temperature 0. Civilians are those the world knows of.
+    live agent) are reported as UNBURNT / temperature 0; `last_seen` says how old each value is. Civilians are those the world knows of.
     `brigade_*` arrays list the team's brigades; decisions are made for one of them, named by index `me`.
     """
 
@@ -203,6 +203,9 @@ class FireView:
     brigade_xy: np.ndarray  # float64 [B, 2] mm
     brigade_water: np.ndarray  # int64 [B]
     config: FireConfig = field(default_factory=FireConfig)
+    # int64 [N]: the step at which each building's state was last perceived (`agent.world.NEVER_SEEN` = -1:
+    # not yet); None for a world that sees everything every step (sim_lite's omniscient view).
+    last_seen: np.ndarray | None = None
 
     @property
     def burning(self) -> np.ndarray:

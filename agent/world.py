@@ -616,6 +616,7 @@ class WorldModel:
             brigade_xy=bxy,
             brigade_water=bw,
             config=self.config.fire,
+            last_seen=self.last_seen.copy(),
         )
         self._view = (key, view)
         return view

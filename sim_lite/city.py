@@ -44,6 +44,9 @@ class City:
     Building arrays are aligned by index; `building_apexes[i]` is building i's outline as an ordered ring of
     vertices (k × 2, mm, no repeated closing point). Roads likewise. `area_neighbours` is the movement graph:
     area id -> ids of the areas it shares a passable edge with (roads and buildings alike).
+    `building_edge_neighbours[i][k]` is the area across building i's edge k (apex k -> apex k+1), 0 for a wall
+    (GML `rcr:neighbour`); None when the source has no per-edge data (line-of-sight perception then infers the
+    doors, see `sim_lite.perception.building_doors`).
     """
 
     name: str
@@ -61,6 +64,7 @@ class City:
     road_xy: np.ndarray  # float64 [R, 2]
     area_neighbours: dict[int, tuple[int, ...]]
     scenario: Scenario = field(default_factory=Scenario)
+    building_edge_neighbours: list[np.ndarray] | None = None  # N arrays of int64 [k]
 
     @property
     def n_buildings(self) -> int:

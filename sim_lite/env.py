@@ -29,8 +29,18 @@ kernel run (tests/sim_lite/test_env_trace.py): same tank levels step by step, sa
 reset view already shows scenario fires as heating, the kernel's first KASense not yet; commands on it are
 dropped either way.)
 
-What the view does not model: it is the whole world (no line-of-sight perception, no communication), with exact
-HP (the kernel rounds other agents' HP to 1000s); brigades take no damage and meet no blockades.
+**Perception** (``perception``): ``"los"`` (the default) gives the decision module what the kernel's
+line-of-sight perception would have told the team (`sim_lite.perception`, PROTOCOL.md §5.8): after every step
+each brigade perceives from its position with the map's ``perception.los.*`` settings (``perception_config``;
+`read_map_config` reads them), and the sightings are folded into one `TeamBelief`, as the live agent's
+`WorldModel` folds its team's KASense: buildings hold their last seen fieryness and (integer) temperature,
+``view.last_seen`` the step each was last seen (`agent.world.NEVER_SEEN` before), civilians are those seen at
+least once, with HP and damage rounded as the kernel reports them. The step reward is that view's, as on the
+kernel, where the agent only knows what it saw; scores are always the true world's. ``"omniscient"`` keeps the
+whole world in the view (exact values, every building seen every step), for experiments.
+
+What the view does not model: communication (the team shares one model, as the live agent's brigades of one
+process do); brigades take no damage and meet no blockades.
 """
 
 from __future__ import annotations
@@ -52,6 +62,13 @@ from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECOND
 from sim_lite.city import HYDRANT, REFUGE, City
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
+from sim_lite.perception import (
+    PERCEPTION_MODES,
+    PerceptionConfig,
+    TeamBelief,
+    line_of_sight,
+    round_to_precision,
+)
 from sim_lite.rcrs_cfg import read_cfgs
 from sim_lite.roads import RoadGraph
 from sim_lite.score import Score, Scorer
@@ -129,6 +146,8 @@ class FireEnv:
         early_termination: bool = True,
         ignite_at: dict[int, Sequence[int]] | None = None,
         civilians_walk: bool = False,
+        perception: str = "los",
+        perception_config: PerceptionConfig | None = None,
         rng: np.random.Generator | None = None,
     ) -> None:
         """`extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
@@ -139,11 +158,14 @@ class FireEnv:
         nearest refuge (the sample civilian agent's rule, `sim_lite.civilians.CivilianWalk`); off by default.
         `collapse`: the collapse simulator's earthquake at t = 1 and its injuries at t = 2; off by default
         because it does not depend on fire fighting. `rng`: the generator a `reset()` without seed draws from
-        (default: seeded with 0, so every run is reproducible)."""
+        (default: seeded with 0, so every run is reproducible). `perception`: "los" or "omniscient" (module
+        docstring); `perception_config`: the map's `perception.los.*` (default: the shipped maps' values)."""
         if profile not in PROFILES:
             raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
         if steps < 1:
             raise ValueError(f"steps must be ≥ 1, got {steps}")
+        if perception not in PERCEPTION_MODES:
+            raise ValueError(f"unknown perception {perception!r}; known: {', '.join(PERCEPTION_MODES)}")
         self.city = city
         self.static = city.map_static()
         self.profile = profile
@@ -157,6 +179,10 @@ class FireEnv:
         self.fire_factory = fire_factory or _default_fire_factory
         self.early_termination = early_termination
         self.civilians_walk = civilians_walk
+        self.perception = perception
+        self.perception_config = perception_config or PerceptionConfig()
+        self.sight = line_of_sight(city, self.perception_config) if perception == "los" else None
+        self.belief: TeamBelief | None = None
         self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
         self._last_scheduled = max(self.ignite_at, default=0)
         self.refill_threshold: int | None = None  # None: agent.decision.rules' default; strategies may set it
@@ -228,6 +254,8 @@ class FireEnv:
         self._fier = np.asarray(self.fire.fieryness, dtype=np.int64).copy()
         self._temp = np.asarray(self.fire.temperature, dtype=np.float64).copy()
         self._update_refill_mode()
+        if self.sight is not None:
+            self.belief = TeamBelief(self._n_buildings, self.civilians.ids, self.perception_config)
         view = self._view()
         score = self._scorer.score(self._fier, self.civilians.hp)
         info = StepInfo(0, step_reward(view), score, np.bincount(self._fier, minlength=9), 0, 0, 0).as_dict()
@@ -303,15 +331,25 @@ class FireEnv:
         civ = copy.deepcopy(self.civilians)
         rng = np.random.default_rng(self._civ_rng.integers(2**63))
         rest = 0.0
+        bel = self.belief
+
+        def seen(hp: np.ndarray, damage: np.ndarray) -> dict[str, np.ndarray]:
+            # Under line of sight the team goes on knowing the civilians it knows, at the kernel's precision.
+            if bel is None:
+                return {"civilian_hp": hp.copy(), "civilian_damage": damage.copy()}
+            known = bel.civ_known
+            return {"civilian_hp": round_to_precision(hp[known], bel.config.hp_precision),
+                    "civilian_damage": round_to_precision(damage[known], bel.config.damage_precision)}
+
         for t in range(self.time + 1, self.steps + 1):
             hurt = (civ.hp > 0) & (civ.d > 0).any(axis=1)
             if not hurt.any():
                 # Nothing changes any more: every remaining step has the same reward.
-                v = dataclasses.replace(view, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+                v = dataclasses.replace(view, **seen(civ.hp, civ.damage))
                 rest += step_reward(v).total * (self.steps + 1 - t)
                 break
             civ.step(rng, self._fier)
-            v = dataclasses.replace(view, time=t, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+            v = dataclasses.replace(view, time=t, **seen(civ.hp, civ.damage))
             rest += step_reward(v).total
         score = self._scorer.score(self._fier, civ.hp)
         self.final_score = score
@@ -335,7 +373,23 @@ class FireEnv:
         t_ign = getattr(self.fire, "ignition_temperature", IGNITION_TEMPERATURE)
         return not bool((self._temp >= t_ign)[self._inflammable].any())
 
+    def _perceive(self) -> None:
+        """Fold this step's line-of-sight perception of every brigade into the team's beliefs."""
+        sight, civ, b = self.sight, self.civilians, self.brigades
+        seen_b: list[np.ndarray] = []
+        seen_c = np.zeros(civ.n, dtype=bool)
+        for k in range(b.n):
+            x, y = float(b.xy[k, 0]), float(b.xy[k, 1])
+            seen_b.append(sight.buildings_seen(x, y))
+            if civ.n:
+                seen_c |= sight.humans_seen(x, y, civ.xy[:, 0], civ.xy[:, 1])
+        buildings = np.unique(np.concatenate(seen_b)) if seen_b else np.zeros(0, dtype=np.int64)
+        self.belief.observe(self.time, buildings, self._fier, self._temp, np.flatnonzero(seen_c),
+                            civ.xy, civ.building, civ.hp, civ.damage)
+
     def _view(self) -> FireView:
+        if self.belief is not None:
+            return self._belief_view()
         civ = self.civilians
         b = self.brigades
         return FireView(
@@ -352,6 +406,28 @@ class FireEnv:
             brigade_xy=b.xy.copy(),
             brigade_water=b.water.copy(),
             config=self.config,
+        )
+
+    def _belief_view(self) -> FireView:
+        """The team's beliefs after this step's perception (civilians: the ones seen so far, by id)."""
+        self._perceive()
+        bel, b = self.belief, self.brigades
+        known = np.flatnonzero(bel.civ_known)
+        return FireView(
+            static=self.static,
+            time=self.time,
+            fieryness=bel.fieryness.copy(),
+            temperature=bel.temperature.copy(),
+            civilian_ids=bel.civilian_ids[known],
+            civilian_xy=bel.civ_xy[known],
+            civilian_building=bel.civ_building[known],
+            civilian_hp=bel.civ_hp[known],
+            civilian_damage=bel.civ_damage[known],
+            brigade_ids=b.ids,
+            brigade_xy=b.xy.copy(),
+            brigade_water=b.water.copy(),
+            config=self.config,
+            last_seen=bel.last_seen.copy(),
         )
 
 

@@ -110,6 +110,7 @@ class GmlArea:
     floors: int = 1
     code: int = 0
     importance: int = 1
+    edge_neighbours: np.ndarray | None = None  # int64 [k]: the area across edge k (apex k -> k+1), 0 = wall
 
 
 def read_gml_areas(path: Path) -> tuple[list[GmlArea], list[GmlArea]]:
@@ -167,7 +168,7 @@ def read_gml_areas(path: Path) -> tuple[list[GmlArea], list[GmlArea]]:
             face = elem.find(_q(NS_GML, "Face"))
             if face is None:
                 raise MapError(f"{where}: no gml:Face")
-            apexes, neighbours = [], []
+            apexes, neighbours, across = [], [], []
             for de in face.findall(_q(NS_GML, "directedEdge")):
                 ref = (de.get(_q(NS_XLINK, "href")) or "").lstrip("#")
                 if ref not in edges:
@@ -180,9 +181,11 @@ def read_gml_areas(path: Path) -> tuple[list[GmlArea], list[GmlArea]]:
                         neighbours.append(int(nb))
                     except ValueError:
                         raise MapError(f"{where}: rcr:neighbour={nb!r} is not an entity id") from None
+                across.append(neighbours[-1] if nb is not None else 0)
             if len(apexes) < 3:
                 raise MapError(f"{where}: face has {len(apexes)} edges, a polygon needs at least 3")
-            area = GmlArea(aid, np.array(apexes, dtype=np.float64), neighbours)
+            area = GmlArea(aid, np.array(apexes, dtype=np.float64), neighbours,
+                           edge_neighbours=np.array(across, dtype=np.int64))
             if with_attributes:
                 area.floors = _int_attr(face, "floors", 1, where)
                 area.code = _int_attr(face, "buildingcode", 0, where)
@@ -336,6 +339,7 @@ def load_map(
         road_xy=np.array([np.trunc(centroid(a.apexes)) for a in roads], dtype=np.float64).reshape(-1, 2),
         area_neighbours={k: tuple(sorted(v)) for k, v in neighbours.items()},
         scenario=scen,
+        building_edge_neighbours=[a.edge_neighbours for a in buildings],
     )
     if gis_rng is None:
         return city

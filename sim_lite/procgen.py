@@ -105,6 +105,7 @@ def generate_city(rng: np.random.Generator, options: CityOptions | None = None, 
     # Buildings, lot by lot; the street side stays flush, the other sides are set back.
     b_ids: list[int] = []
     b_rings: list[np.ndarray] = []
+    b_doors: list[np.ndarray] = []  # per edge of the ring: the street road across it, 0 for a wall
     lo_fill, hi_fill = opt.building_fill
     for j in range(ny):
         for i in range(nx):
@@ -116,13 +117,16 @@ def generate_city(rng: np.random.Generator, options: CityOptions | None = None, 
                     d = lot_d * rng.uniform(lo_fill, hi_fill)
                     # Centre across the lot width (gap shared by both sides); flush to the street along y.
                     x0 = lx0 + (lot_w - w) / 2.0
-                    if r == 0:
-                        y0, street = ly0, horizontal[i, j]
-                    else:
-                        y0, street = ly0 + lot_d - d, horizontal[i, j + 1]
+                    if r == 0:  # flush with the road below: the ring's edge 0 (bottom) is the street side
+                        y0, street, side = ly0, horizontal[i, j], 0
+                    else:  # flush with the road above: edge 2 (top)
+                        y0, street, side = ly0 + lot_d - d, horizontal[i, j + 1], 2
                     bid = new_id()
                     b_ids.append(bid)
                     b_rings.append(_rect(round(x0), round(y0), round(x0 + w), round(y0 + d)))
+                    doors = np.zeros(4, dtype=np.int64)
+                    doors[side] = street
+                    b_doors.append(doors)
                     neighbours[bid] = []
                     link(bid, street)
 
@@ -174,6 +178,7 @@ def generate_city(rng: np.random.Generator, options: CityOptions | None = None, 
         road_xy=np.array([np.trunc(centroid(r)) for r in road_rings], dtype=np.float64).reshape(-1, 2),
         area_neighbours={a: tuple(sorted(set(v))) for a, v in neighbours.items()},
         scenario=scenario,
+        building_edge_neighbours=b_doors,
     )
 
 
