@@ -1,11 +1,15 @@
 """Civilian health as the misc simulator computes it (SIMULATION.md §3), vectorised over civilians.
 
 Per step t (misc's order, §3.2): collapse effects (once, at t = 2, if the optional earthquake is on), fire
-injuries for everyone in a building that was on fire (codes 1–3) at the end of t−1 (`fire_era` only), then
+injuries for everyone in a building that was on fire (codes 1–3) at the end of t−1 (`paper` only), then
 progression ``d ← d + k·d² + l + ε`` of each damage accumulator, ``DAMAGE = round(Σd)`` and
 ``HP ← max(0, HP − DAMAGE)``. Dead civilians (HP 0) no longer change.
 
-Refuges: under `fire_era` a civilian in a refuge progresses and loses HP that step, then has its damage set
+Models (a world profile's civilians, `sim_lite.world_profile`): `paper` is misc as it ran before 2021 (fire
+injuries on, the fire-era refuge rule), `head` is today's misc (no fire injuries), which the kernel's `head`
+and `fire-era` profiles both run. `fire_era`, this module's old name for `paper`, is still accepted.
+
+Refuges: under `paper` a civilian in a refuge progresses and loses HP that step, then has its damage set
 to 0 (§3.5), so it stops losing HP. Under `head` sim_lite has no ambulances, so nobody is ever unloaded into
 a waiting list or bed, and a civilian in a refuge is frozen (no progression, no HP change) as the kernel does
 for someone who is neither waiting nor in a bed.
@@ -27,7 +31,8 @@ import numpy as np
 from agent.fireview import HP_MAX, on_fire
 
 COLLAPSE, BURY, FIRE = 0, 1, 2  # damage accumulator columns
-PROFILES = ("fire_era", "head")
+PROFILES = ("paper", "head")  # civilian models
+_OLD_MODEL_NAMES = {"fire_era": "paper"}
 
 
 @dataclass(frozen=True)
@@ -110,9 +115,10 @@ class Civilians:
         refuge_mask: np.ndarray,
         code: np.ndarray,
         *,
-        profile: str = "fire_era",
+        profile: str = "paper",
         params: MiscParams | None = None,
     ) -> None:
+        profile = _OLD_MODEL_NAMES.get(profile, profile)
         if profile not in PROFILES:
             raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
         self.profile = profile
@@ -170,11 +176,11 @@ class Civilians:
         self.d[idx, COLLAPSE] += draw_injury(rng, coll_probs, p.collapse.amounts)
 
     def step(self, rng: np.random.Generator, fieryness_prev: np.ndarray) -> None:
-        """Fire injuries (fire_era) and progression for one step; `fieryness_prev` is the state at t−1."""
+        """Fire injuries (paper) and progression for one step; `fieryness_prev` is the state at t−1."""
         alive = self.hp > 0
         if not alive.any():
             return  # everyone is dead: nothing changes any more
-        fire_era = self.profile == "fire_era"
+        fire_era = self.profile == "paper"  # misc as it ran in the fire era, before 2021
         if fire_era:
             f = np.asarray(fieryness_prev)[self._safe]
             idx = np.flatnonzero(alive & self.in_building & on_fire(f))

@@ -67,16 +67,18 @@ from sim_lite.perception import (
     PerceptionConfig,
     TeamBelief,
     line_of_sight,
+    read_perception_config,
     round_to_precision,
 )
 from sim_lite.rcrs_cfg import read_cfgs
 from sim_lite.roads import RoadGraph
 from sim_lite.score import Score, Scorer
+from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
 
 IGNITION_TEMPERATURE = 47.0  # resq-fire.*_ignition default, for fire models without `ignition_temperature`
-PROFILES = ("fire_era", "head")
+PROFILES = PROFILE_NAMES  # world profiles (sim_lite.world_profile)
 
 
 class FireModelLike(Protocol):
@@ -133,7 +135,7 @@ class FireEnv:
         city: City,
         *,
         n_brigades: int | None = None,
-        profile: str = "fire_era",
+        profile: str | WorldProfile = DEFAULT_PROFILE,
         fire_config: FireConfig | None = None,
         params: Any = None,
         steps: int = 300,
@@ -150,7 +152,9 @@ class FireEnv:
         perception_config: PerceptionConfig | None = None,
         rng: np.random.Generator | None = None,
     ) -> None:
-        """`extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
+        """`profile`: the world (`sim_lite.world_profile`, the same object the kernel launcher reads): its
+        civilian model, its random ignition rate unless `ignition` is given, its score (`score_name`).
+        `extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
         walking-speed spread drawn at reset (the kernel's is 100; 0 keeps every brigade at 42 m/step).
         `early_termination`: False runs every episode to `steps` (benchmarks). `ignite_at`: step -> building
         indices lit just before that step (0: at reset, like scenario fires), for staged lessons; the episode
@@ -160,19 +164,20 @@ class FireEnv:
         because it does not depend on fire fighting. `rng`: the generator a `reset()` without seed draws from
         (default: seeded with 0, so every run is reproducible). `perception`: "los" or "omniscient" (module
         docstring); `perception_config`: the map's `perception.los.*` (default: the shipped maps' values)."""
-        if profile not in PROFILES:
-            raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+        self.world = get_profile(profile)  # ProfileError (a ValueError) names an unknown one
         if steps < 1:
             raise ValueError(f"steps must be ≥ 1, got {steps}")
         if perception not in PERCEPTION_MODES:
             raise ValueError(f"unknown perception {perception!r}; known: {', '.join(PERCEPTION_MODES)}")
         self.city = city
         self.static = city.map_static()
-        self.profile = profile
+        self.profile = self.world.name
         self.config = fire_config or FireConfig()
         self.params = params
         self.steps = int(steps)
-        self.ignition_params = ignition or IgnitionParams()
+        # Random ignitions: the caller's, else the profile's rate, else none (staged fires only).
+        lam = self.world.ignition_lambda
+        self.ignition_params = ignition or IgnitionParams(random_lambda=0.0 if lam is None else lam)
         self.collapse = collapse
         self.misc = misc or MiscParams()
         self.speed_sd = float(speed_sd)
@@ -206,6 +211,11 @@ class FireEnv:
         self._master = rng if rng is not None else np.random.default_rng(0)
         self.time = 0
         self.fire: FireModelLike | None = None
+
+    @property
+    def score_name(self) -> str:
+        """'legacy' or 'rsl21': the profile's score function (the map's own for `head`: RSL21 today)."""
+        return self.world.score or "rsl21"
 
     # ---- Gymnasium-shaped API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None) -> tuple[FireView, dict[str, Any]]:
@@ -241,7 +251,7 @@ class FireEnv:
         civ_xy = self.graph.node_xy[np.asarray(self._civ_nodes, dtype=np.int64)].reshape(-1, 2)
         self.civilians = Civilians(
             self.civilian_ids, civ_building, civ_xy, self._refuge_mask, self.city.code,
-            profile=self.profile, params=self.misc,
+            profile=self.world.civilian_model, params=self.misc,
         )
         self._walk = (
             CivilianWalk(self.civilians, self.graph, self._civ_nodes, np.flatnonzero(self._refuge_mask), CIVILIAN_MM_PER_STEP)
@@ -541,11 +551,12 @@ class MapConfig:
     random_lambda: float
     timesteps: int
     legacy_score: bool
+    perception: PerceptionConfig = PerceptionConfig()
 
 
 def read_map_config(map_dir: str | Path) -> MapConfig:
-    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps` and the score function
-    of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
+    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps`, the score function and
+    `perception.los.*` of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
     cfg = Path(map_dir) / "config"
     keys = read_cfgs(cfg / name for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"))
 
@@ -564,6 +575,7 @@ def read_map_config(map_dir: str | Path) -> MapConfig:
         random_lambda=num("ignition.random.lambda", 0.0),
         timesteps=int(num("kernel.timesteps", 300)),
         legacy_score="Legacy" in keys.get("score.function", ""),
+        perception=read_perception_config(map_dir),
     )
 
 

@@ -24,17 +24,24 @@ class UsageError(Exception):
     """Raised by a command for bad user input; printed as one line, exit code 2."""
 
 
-def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.qtable.QTable
-    """A Q-table named on the command line; a missing or damaged file is a UsageError naming it and the fault."""
+def load_qtable(path, profile=None):  # noqa: ANN001, ANN201 - a path; returns agent.decision.qtable.QTable
+    """A Q-table named on the command line; a missing or damaged file is a UsageError naming it and the fault.
+
+    With `profile` (the world it is about to play in), a table trained in another world gets a warning."""
     from agent.decision.qtable import (  # here, not at the top: `firebrigade --help` stays fast
         QTable,
         QTableError,
     )
 
     try:
-        return QTable.load(path)
+        table = QTable.load(path)
     except QTableError as exc:  # QTable.load reports every OSError as a QTableError too
         raise UsageError(str(exc)) from None
+    if profile is not None:
+        from sim_lite.world_profile import check_played_in
+
+        check_played_in(table.world_profile, profile, f"Q-table {path}")
+    return table
 
 
 def brigade_count(text: str) -> int | str:

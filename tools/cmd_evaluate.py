@@ -19,6 +19,7 @@ from sim_lite.gml import MapError
 from tools import evaluation
 from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
+from tools.training import TRAINING_PROFILE
 
 
 def default_qtable() -> Path:
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--map {d}: no map/map.gml there (an RCRS map directory holds map/ and config/)")
     table = None
     if not args.no_qtable:
-        table = load_qtable(args.qtable or default_qtable())
+        table = load_qtable(args.qtable or default_qtable(), profile=TRAINING_PROFILE)  # sim_lite's world
     scenarios = list(args.scenarios) if args.scenarios else list(evaluation.DEFAULT_SCENARIOS)
     scenarios += [f"{d.name}-{layout}" for d in args.map for layout in evaluation.LAYOUTS
                   if f"{d.name}-{layout}" not in scenarios]

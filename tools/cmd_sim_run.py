@@ -28,9 +28,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="steps (default: the map's kernel.timesteps, else 300)")
     p.add_argument("--brigades", type=int, help="number of fire brigades (default: the scenario's)")
     p.add_argument("--ignite", help="extra building id(s) lit before step 1, comma-separated")
-    p.add_argument("--profile", choices=("fire_era", "head"), default="fire_era",
-                   help="misc/refuge semantics (default fire_era: fire hurts civilians)")
-    p.add_argument("--lambda", dest="lam", type=float, help="random ignitions per step (default: the map's)")
+    p.add_argument("--profile", choices=("paper", "fire-era", "head", "fire_era"), default="paper",
+                   help="world profile, as `firebrigade kernel --profile`: civilians, random ignitions, score "
+                        "(default paper: fire hurts civilians; fire_era is paper's old name)")
+    p.add_argument("--perception", choices=("los", "omniscient"), default="los",
+                   help="what the brigades know: the kernel's line of sight (default) or the whole world")
+    p.add_argument("--lambda", dest="lam", type=float,
+                   help="random ignitions per step (default: the profile's, else the map's)")
     p.add_argument("--png", help="write a picture of the city at the end to this PNG file")
     p.add_argument("--every", type=int, help="with --png: also draw every K steps (FILE_tNNN.png)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the summary")
@@ -42,7 +46,7 @@ def _strategy(args: argparse.Namespace):
     if args.qtable:
         from agent.decision.policy import QPolicy
 
-        return QPolicy(load_qtable(args.qtable))
+        return QPolicy(load_qtable(args.qtable, profile=args.profile))
     try:
         return make_strategy(args.strategy, rng=np.random.default_rng(args.seed))
     except ValueError as exc:
@@ -54,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from sim_lite.fire import FireParams
     from sim_lite.gml import MapError, load_map
     from sim_lite.ignition import IgnitionParams
+    from sim_lite.world_profile import get_profile
 
     if args.every is not None and (args.every < 1 or not args.png):
         raise UsageError("--every needs --png and a value ≥ 1")
@@ -83,9 +88,14 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     strategy = _strategy(args)
     steps = args.steps or cfg.timesteps
-    lam = cfg.random_lambda if args.lam is None else args.lam
-    env = FireEnv(city, n_brigades=args.brigades, profile=args.profile, fire_config=cfg.fire_config,
-                  params=params, steps=steps, ignition=IgnitionParams(random_lambda=lam), extra_fires=extra)
+    world = get_profile(args.profile)
+    if args.lam is not None:
+        lam = args.lam
+    else:  # the profile's overlay wins over the map's config, as on the kernel
+        lam = cfg.random_lambda if world.ignition_lambda is None else world.ignition_lambda
+    env = FireEnv(city, n_brigades=args.brigades, profile=world, fire_config=cfg.fire_config,
+                  params=params, steps=steps, ignition=IgnitionParams(random_lambda=lam), extra_fires=extra,
+                  perception=args.perception, perception_config=cfg.perception)
 
     render = None
     if args.png:
@@ -112,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
         render(env.last_view, png)
     name = args.strategy or f"qtable:{args.qtable}"
     if args.json:
-        out = {"map": str(args.map), "strategy": name, "profile": args.profile, "brigades": env.n_brigades,
+        out = {"map": str(args.map), "strategy": name, "profile": env.profile, "perception": env.perception,
+               "brigades": env.n_brigades,
                **result.to_json()}
         print(json.dumps(out, sort_keys=True))
         return 0

@@ -53,6 +53,7 @@ from agent.atomic import atomic_write, replace_durably
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.sarsa import Sarsa
+from sim_lite.world_profile import check_played_in
 
 log = logging.getLogger(__name__)
 
@@ -372,6 +373,7 @@ def _open_run(req: FinetuneRequest) -> tuple[FinetuneState, QTable]:
         if req.settings is None:
             raise FinetuneError("a new fine-tuning run needs --map and --qtable")
         table = _load_table(Path(req.settings.qtable_in))
+        check_played_in(table.world_profile, "fire-era", f"Q-table {req.settings.qtable_in}")
         if req.epsilon is not None:
             table.epsilon.current = float(req.epsilon)
         csv_path = (req.csv_path or default_csv_for(out)).resolve()
@@ -451,6 +453,7 @@ def _commit(out: Path, state: FinetuneState, table: QTable, row: EpisodeRow, rng
 def _stamp_provenance(table: QTable, state: FinetuneState, episodes_done: int) -> None:
     """Say in the table how it was fine-tuned; names only, never a path of this machine."""
     s = state.settings
+    table.record_world("fire-era", perception="los", ignitions="profile", simulator="rcrs-server")
     table.provenance["finetune"] = {
         "world": "rcrs-server (live kernel, fire-era profile)",
         "map": Path(s.map).name,

@@ -29,6 +29,7 @@ from agent.atomic import atomic_write
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+from sim_lite.world_profile import check_played_in
 from tools.evaluation import mean_ci95, paired_difference
 from tools.finetune import EpisodeFailed, EpisodeOutcome, Progress
 
@@ -93,6 +94,7 @@ def load_tables(contenders: Sequence[Contender]) -> dict[str, QTable]:
                 tables[c.qtable] = QTable.load(c.qtable)
             except QTableError as exc:
                 raise LiveEvalError(str(exc)) from None
+            check_played_in(tables[c.qtable].world_profile, "fire-era", f"Q-table {c.qtable}")
     return tables
 
 

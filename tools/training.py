@@ -83,7 +83,7 @@ from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
 from sim_lite.env import EpisodeResult, FireEnv, run_episode
 from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
-from sim_lite.ignition import ignitable
+from sim_lite.ignition import IgnitionParams, ignitable
 from sim_lite.procgen import CityOptions, generate_city
 
 log = logging.getLogger(__name__)
@@ -264,8 +264,24 @@ def _fire_model(city: City, params: Any, rng: np.random.Generator) -> FireModel:
     return FireModel(city, params, rng=rng, precomputed=pre)
 
 
+# The world the curriculum trains in (recorded in the table's provenance, "world"): the `paper` profile's
+# civilians, the lessons' staged fires only (no random ignitions), and the whole world in the view.
+TRAINING_PROFILE = "paper"
+TRAINING_PERCEPTION = "omniscient"
+TRAINING_IGNITIONS = "staged"
+
+
+def training_world() -> dict[str, str]:
+    return {"profile": TRAINING_PROFILE, "perception": TRAINING_PERCEPTION, "ignitions": TRAINING_IGNITIONS,
+            "simulator": "sim_lite"}
+
+
 def make_env(city: City, **kwargs: Any) -> FireEnv:
-    """A `FireEnv` whose resets reuse the city's fire precomputation."""
+    """A `FireEnv` whose resets reuse the city's fire precomputation, in the training world unless told
+    otherwise (`profile`, `perception`, `ignition`)."""
+    kwargs.setdefault("profile", TRAINING_PROFILE)
+    kwargs.setdefault("perception", TRAINING_PERCEPTION)
+    kwargs.setdefault("ignition", IgnitionParams())  # staged fires only: the lessons light their own
     return FireEnv(city, fire_config=kwargs.pop("fire_config", None), fire_factory=_fire_model, **kwargs)
 
 
@@ -713,6 +729,7 @@ def train_curriculum(
         table.provenance = {
             "made_by": "firebrigade train",
             "simulator": "sim_lite",
+            "world": training_world(),
             "seed": int(seed),
             "lessons_requested": list(lessons),
             "lessons": [r.to_json() for r in results],

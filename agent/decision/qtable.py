@@ -133,6 +133,33 @@ class QTable:
         best = np.argmax(np.where(known, self.values, -np.inf), axis=1)
         return np.where(known.any(axis=1), best, self.default_action)
 
+    # ---- the world the table was trained in (provenance "world") --------------------------------------
+    @property
+    def world_profile(self) -> str | None:
+        """The world profile (`sim_lite.world_profile`) the table was last trained in, None if unknown.
+
+        Tables from before the profiles were recorded: one fine-tuned on the kernel played its fire-era
+        profile, one trained by sim_lite alone played sim_lite's only world then, today's `paper`."""
+        world = self.provenance.get("world")
+        if isinstance(world, dict) and isinstance(world.get("profile"), str):
+            return world["profile"]
+        if isinstance(self.provenance.get("finetune"), dict):
+            return "fire-era"
+        if self.provenance.get("simulator") == "sim_lite":
+            return "paper"
+        return None
+
+    def record_world(self, profile: str, **details: Any) -> None:
+        """Record in the provenance the world the table is being trained in (profile name, how it perceived,
+        which simulator …); a different earlier world is kept under "before"."""
+        world: dict[str, Any] = {"profile": profile, **details}
+        previous = self.provenance.get("world")
+        if isinstance(previous, dict):
+            if {k: v for k, v in previous.items() if k != "before"} == world:
+                return  # the same world again (every fine-tuning episode): keep what came before it
+            world["before"] = previous
+        self.provenance["world"] = world
+
     def metadata(self) -> dict:
         return {
             "format": FORMAT,

@@ -24,6 +24,15 @@ def test_map(maps_dir):
     return load_map(maps_dir / "test")
 
 
+def world_env(city, **kw) -> FireEnv:
+    """These tests check the env against the true world: the omniscient view, and random ignitions only where a
+    test asks for them (the default profile's rate would light fires of its own). Perception and profiles
+    have their own tests (test_perception, test_world_profile)."""
+    kw.setdefault("perception", "omniscient")
+    kw.setdefault("ignition", IgnitionParams())
+    return FireEnv(city, **kw)
+
+
 def fire_era_like(city, fires=(953, 940), brigades=None):
     """The test map with fire-era-like initial fires (the HEAD scenario has none)."""
     scen = city.scenario
@@ -39,16 +48,16 @@ def trajectory(env: FireEnv, seed: int, strategy: str = "extinguish_nearest_to_m
 
 def test_same_seed_same_episode(test_map) -> None:
     city = fire_era_like(test_map)
-    env = FireEnv(city, n_brigades=3, ignition=IgnitionParams(random_lambda=0.2), steps=120)
+    env = world_env(city, n_brigades=3, ignition=IgnitionParams(random_lambda=0.2), steps=120)
     a = trajectory(env, 11)
-    b = trajectory(FireEnv(city, n_brigades=3, ignition=IgnitionParams(random_lambda=0.2), steps=120), 11)
+    b = trajectory(world_env(city, n_brigades=3, ignition=IgnitionParams(random_lambda=0.2), steps=120), 11)
     assert a == b and len(a) == 120
     assert trajectory(env, 11) == a  # the same env, reset again
 
 
 def test_reward_info_and_scores_match_their_definitions(test_map) -> None:
     city = fire_era_like(test_map)
-    env = FireEnv(city, n_brigades=2, early_termination=False, steps=40)
+    env = world_env(city, n_brigades=2, early_termination=False, steps=40)
     view, info = env.reset(seed=3)
     scorer = Scorer(city.ground_area * city.floors, city.importance)
     assert view.time == 0 and info["time"] == 0
@@ -80,7 +89,7 @@ def test_full_fire_era_episode_on_the_test_map(test_map) -> None:
     ign = IgnitionParams(random_lambda=0.02)
     burnt = {}
     for n in (0, 2):
-        env = FireEnv(city, n_brigades=n, ignition=ign)
+        env = world_env(city, n_brigades=n, ignition=ign)
         results = [run_episode(env, make_strategy("adf"), seed=s) for s in range(3)]
         for r in results:
             assert r.steps == 300 and not r.terminated  # λ > 0: fire can always start again
@@ -93,7 +102,7 @@ def test_full_fire_era_episode_on_the_test_map(test_map) -> None:
 
 
 def test_terminates_when_the_fire_is_out_and_projects_the_final_score(test_map) -> None:
-    env = FireEnv(fire_era_like(test_map, fires=(254,)), n_brigades=2)
+    env = world_env(fire_era_like(test_map, fires=(254,)), n_brigades=2)
     res = run_episode(env, make_strategy("adf"), seed=0, history=True)
     assert res.terminated and res.steps < 300
     last = res.history[-1]
@@ -106,7 +115,7 @@ def test_terminates_when_the_fire_is_out_and_projects_the_final_score(test_map) 
 
 
 def test_truncates_at_steps_without_fire_events(test_map) -> None:
-    env = FireEnv(test_map, n_brigades=1, steps=7, early_termination=False)
+    env = world_env(test_map, n_brigades=1, steps=7, early_termination=False)
     env.reset(seed=0)
     for t in range(1, 8):
         _, reward, terminated, truncated, info = env.step([None])
@@ -115,7 +124,7 @@ def test_truncates_at_steps_without_fire_events(test_map) -> None:
 
 
 def test_no_fire_and_no_ignitions_terminates_at_once(test_map) -> None:
-    env = FireEnv(test_map, n_brigades=1)
+    env = world_env(test_map, n_brigades=1)
     env.reset(seed=0)
     _, _, terminated, truncated, info = env.step([None])
     assert terminated and not truncated and info["final"]["legacy"] == pytest.approx(6.0)
@@ -123,7 +132,7 @@ def test_no_fire_and_no_ignitions_terminates_at_once(test_map) -> None:
 
 def test_random_ignitions_burn_from_the_next_step() -> None:
     city = line_city(n_roads=12, building_at=tuple(range(0, 12, 3)))
-    env = FireEnv(city, n_brigades=0, ignition=IgnitionParams(random_lambda=5.0), early_termination=False, steps=5)
+    env = world_env(city, n_brigades=0, ignition=IgnitionParams(random_lambda=5.0), early_termination=False, steps=5)
     view, _ = env.reset(seed=2)
     flagged = set()
     for _ in range(5):
@@ -167,7 +176,7 @@ def test_gas_station_explodes_once_when_heating() -> None:
 
 
 def test_brigades_beyond_the_scenario_are_placed_on_roads_deterministically(test_map) -> None:
-    env = FireEnv(test_map, n_brigades=4)
+    env = world_env(test_map, n_brigades=4)
     v1, _ = env.reset(seed=5)
     v2, _ = env.reset(seed=5)
     assert len(v1.brigade_ids) == 4 and np.array_equal(v1.brigade_xy, v2.brigade_xy)
@@ -180,14 +189,14 @@ def test_env_on_a_generated_city_with_map_config(maps_dir) -> None:
     assert cfg.fire_config == FireConfig(60000, 12000, 140000, 10000, 7000)
     assert cfg.random_lambda == pytest.approx(0.09) and cfg.legacy_score and cfg.timesteps == 300
     city = generate_city(np.random.default_rng(4), blocks=(2, 2), n_brigades=2, n_fires=2)
-    env = FireEnv(city, fire_config=cfg.fire_config, steps=60)
+    env = world_env(city, fire_config=cfg.fire_config, steps=60)
     res = run_episode(env, make_strategy("extinguish_easiest"), seed=1)
     assert res.steps <= 60 and res.extinguish_accepted > 0
 
 
 def test_staged_ignitions_light_just_before_their_step_and_hold_termination(test_map) -> None:
     b953, b940 = test_map.building_index(953), test_map.building_index(940)
-    env = FireEnv(test_map, n_brigades=0, ignite_at={0: [b953], 20: [b940]})
+    env = world_env(test_map, n_brigades=0, ignite_at={0: [b953], 20: [b940]})
     view, _ = env.reset(seed=1)
     assert view.fieryness[b953] != 0 and view.fieryness[b940] == 0
     for t in range(1, 21):
@@ -203,7 +212,7 @@ def test_staged_ignitions_light_just_before_their_step_and_hold_termination(test
 
 def test_undamaged_civilians_walk_to_a_refuge_when_asked(test_map) -> None:
     # civilians start in building 254; the refuges are 298 and 255; no fire
-    env = FireEnv(test_map, n_brigades=0, civilians_walk=True, early_termination=False, steps=100)
+    env = world_env(test_map, n_brigades=0, civilians_walk=True, early_termination=False, steps=100)
     view, _ = env.reset(seed=0)
     start = view.civilian_xy.copy()
     refuges = {test_map.building_index(r) for r in test_map.scenario.refuges}
@@ -212,7 +221,7 @@ def test_undamaged_civilians_walk_to_a_refuge_when_asked(test_map) -> None:
     assert not np.array_equal(view.civilian_xy, start)
     assert set(view.civilian_building.tolist()) <= refuges and env.civilians.in_refuge.all()
     # hurt civilians stay put: those hurt in their burning start building at step 1 never leave it
-    env = FireEnv(fire_era_like(test_map, fires=(254,)), n_brigades=0, civilians_walk=True, steps=6,
+    env = world_env(fire_era_like(test_map, fires=(254,)), n_brigades=0, civilians_walk=True, steps=6,
                   early_termination=False)
     env.reset(seed=0)
     view, *_ = env.step([])
@@ -226,7 +235,7 @@ def test_undamaged_civilians_walk_to_a_refuge_when_asked(test_map) -> None:
 
 
 def test_optional_earthquake_hurts_and_buries_at_step_2(test_map) -> None:
-    env = FireEnv(test_map, n_brigades=0, collapse=True, early_termination=False, steps=3)
+    env = world_env(test_map, n_brigades=0, collapse=True, early_termination=False, steps=3)
     env.reset(seed=3)
     env.step([])
     assert (env.civilians.d == 0).all()  # the collapse simulator acts at t = 1, misc applies it at t = 2
@@ -235,7 +244,7 @@ def test_optional_earthquake_hurts_and_buries_at_step_2(test_map) -> None:
     assert broken > 50  # seed 3 collapses the civilians' wooden building to degree "all"
     assert (env.civilians.buriedness == 60).all()  # wood, all: bury rate 1, value 60
     assert (env.civilians.d[:, 1] > 0).all() and (env.civilians.hp < 10000).all()
-    off = FireEnv(test_map, n_brigades=0, early_termination=False, steps=3)
+    off = world_env(test_map, n_brigades=0, early_termination=False, steps=3)
     off.reset(seed=3)
     off.step([])
     off.step([])

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from env_cities import line_city, rect
 
 from agent.world import NEVER_SEEN
 from protocol.messages import KASense, decode_message
@@ -20,7 +21,6 @@ from sim_lite.perception import (
     read_perception_config,
     round_to_precision,
 )
-from tests.sim_lite.env_cities import line_city, rect
 
 ROAD_ID = 900
 

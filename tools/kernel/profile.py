@@ -1,17 +1,28 @@
 """Kernel profiles: config overlays laid over a map's own config in a run directory.
 
-A profile is a small `.cfg` file of ours in `tools/kernel/profiles/` ("key: value", "key +: value" appends),
-written after the map's files so its keys win. The run adds its own keys (port, log, steps, seed).
+A profile is a world profile of sim_lite's (`sim_lite.world_profile`, files `sim_lite/profiles/<name>.cfg`):
+the same object `FireEnv(profile=...)` reads, so both worlds mean the same by a name. Its kernel entries are
+written after the map's files so its keys win; the run adds its own keys (port, log, steps, seed).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 
+from sim_lite.world_profile import (
+    KERNEL_PROFILES,
+    LEGACY_SCORE,
+    ConfigEntry,
+    ProfileError,
+    WorldProfile,
+    config_values,
+    get_profile,
+)
+from sim_lite.world_profile import parse_cfg as _parse_cfg
 from tools.kernel.errors import KernelError
 
-PROFILES = ("fire-era", "head")
+PROFILES = KERNEL_PROFILES
+Profile = WorldProfile  # the launcher's name for it
 
 # Key names the kernel and simulators read (rcrs-server config keys).
 SCORE_FUNCTION = "score.function"
@@ -28,58 +39,29 @@ MAP_DIR = "gis.map.dir"
 MAP_FILE = "gis.map.file"
 SCENARIO_FILE = "gis.map.scenario"
 SEED = "random.seed"
-LEGACY_SCORE = "rescuecore2.standard.score.LegacyScoreFunction"
 NO_IGNITIONS = 1e-12  # the smallest rate the ignition simulator takes: no random fire in any real run
 
-
-@dataclass(frozen=True)
-class ConfigEntry:
-    key: str
-    value: str
-    append: bool = False
-
-    def line(self) -> str:
-        return f"{self.key} {'+:' if self.append else ':'} {self.value}"
-
-
-@dataclass(frozen=True)
-class Profile:
-    name: str
-    entries: tuple[ConfigEntry, ...]
-
-    def values(self) -> dict[str, list[str]]:
-        return config_values(self.entries)
-
-
-def config_values(entries: tuple[ConfigEntry, ...] | list[ConfigEntry]) -> dict[str, list[str]]:
-    """What the entries leave each key set to, as the kernel's Config reads them (set replaces, +: appends)."""
-    out: dict[str, list[str]] = {}
-    for e in entries:
-        out[e.key] = [*out.get(e.key, []), e.value] if e.append else [e.value]
-    return out
+__all__ = ["ConfigEntry", "LEGACY_SCORE", "Profile", "config_values"]
 
 
 def parse_cfg(text: str, source: str = "profile") -> tuple[ConfigEntry, ...]:
     """Parse our overlay syntax; a malformed line is a KernelError naming it."""
-    entries = []
-    for n, raw in enumerate(text.splitlines(), 1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        key, sep, value = line.partition(":")
-        append = key.endswith("+")
-        key = key.removesuffix("+").strip()
-        if not sep or not key or " " in key or not value.strip():
-            raise KernelError(f"{source}:{n}: expected 'key: value' or 'key +: value', got {raw!r}")
-        entries.append(ConfigEntry(key, value.strip(), append))
-    return tuple(entries)
+    try:
+        return _parse_cfg(text, source)
+    except ProfileError as exc:
+        raise KernelError(str(exc)) from None
 
 
-def load_profile(name: str) -> Profile:
-    if name not in PROFILES:
-        raise KernelError(f"unknown profile {name!r} (choose from {', '.join(PROFILES)})")
-    text = resources.files("tools.kernel").joinpath("profiles", f"{name}.cfg").read_text(encoding="utf-8")
-    return Profile(name, parse_cfg(text, f"profiles/{name}.cfg"))
+def load_profile(name: str) -> WorldProfile:
+    """The world profile `name`, which the kernel must be able to run (`paper` is sim_lite's only)."""
+    try:
+        profile = get_profile(name)
+    except ProfileError:
+        raise KernelError(f"unknown profile {name!r} (choose from {', '.join(PROFILES)})") from None
+    if not profile.kernel:
+        raise KernelError(f"profile {profile.name!r} exists in sim_lite only (the kernel's misc no longer lets "
+                          f"fire hurt civilians); choose from {', '.join(PROFILES)}")
+    return profile
 
 
 @dataclass(frozen=True)
@@ -122,7 +104,7 @@ class RunSettings:
 
 
 def overlay_entries(profile: Profile, run: RunSettings) -> tuple[ConfigEntry, ...]:
-    return profile.entries + run.entries()
+    return profile.kernel_entries + run.entries()
 
 
 def overlay_text(profile: Profile, run: RunSettings) -> str:
