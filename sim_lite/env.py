@@ -266,6 +266,7 @@ class FireEnv:
         self._update_refill_mode()
         if self.sight is not None:
             self.belief = TeamBelief(self._n_buildings, self.civilians.ids, self.perception_config)
+            self._civ_sight: dict[tuple[float, float], np.ndarray] = {}
         view = self._view()
         score = self._scorer.score(self._fier, self.civilians.hp)
         info = StepInfo(0, step_reward(view), score, np.bincount(self._fier, minlength=9), 0, 0, 0).as_dict()
@@ -386,15 +387,19 @@ class FireEnv:
     def _perceive(self) -> None:
         """Fold this step's line-of-sight perception of every brigade into the team's beliefs."""
         sight, civ, b = self.sight, self.civilians, self.brigades
-        seen_b: list[np.ndarray] = []
+        seen_b = np.zeros(self._n_buildings, dtype=bool)
         seen_c = np.zeros(civ.n, dtype=bool)
+        # Civilians stand still unless they walk: then whom a position sees is kept for the episode.
+        civ_sight = self._civ_sight if self._walk is None else {}
         for k in range(b.n):
-            x, y = float(b.xy[k, 0]), float(b.xy[k, 1])
-            seen_b.append(sight.buildings_seen(x, y))
+            key = (float(b.xy[k, 0]), float(b.xy[k, 1]))
+            seen_b[sight.buildings_seen(*key)] = True
             if civ.n:
-                seen_c |= sight.humans_seen(x, y, civ.xy[:, 0], civ.xy[:, 1])
-        buildings = np.unique(np.concatenate(seen_b)) if seen_b else np.zeros(0, dtype=np.int64)
-        self.belief.observe(self.time, buildings, self._fier, self._temp, np.flatnonzero(seen_c),
+                mask = civ_sight.get(key)
+                if mask is None:
+                    mask = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
+                seen_c |= mask
+        self.belief.observe(self.time, np.flatnonzero(seen_b), self._fier, self._temp, np.flatnonzero(seen_c),
                             civ.xy, civ.building, civ.hp, civ.damage)
 
     def _view(self) -> FireView:

@@ -207,6 +207,7 @@ class LineOfSight:
                         cells.setdefault((i, j), []).append(k)
             self._grid = {c: np.asarray(v, dtype=np.int64) for c, v in cells.items()}
         self._memo: OrderedDict[tuple[float, float], np.ndarray] = OrderedDict()
+        self._preloaded: OrderedDict[tuple[float, float], np.ndarray] = OrderedDict()
         self._area_xy = np.concatenate([city.building_xy, city.road_xy]).astype(np.float64).reshape(-1, 2)
         self._preload(city, use_disk_cache)
 
@@ -298,6 +299,11 @@ class LineOfSight:
         for (px, py), row in zip(self._area_xy.tolist(), rows, strict=True):
             row.setflags(write=False)
             self._memo[(float(px), float(py))] = row
+        self._preloaded = OrderedDict(self._memo)
+
+    def forget_positions(self) -> None:
+        """Drop the sight of positions met so far, keeping the per-area precomputation (benchmarks: a cold run)."""
+        self._memo = OrderedDict(self._preloaded)
 
 
 _SIGHTS: weakref.WeakKeyDictionary[City, dict[PerceptionConfig, LineOfSight]] = weakref.WeakKeyDictionary()

@@ -127,6 +127,12 @@ class WorldProfile:
         except ValueError:
             raise ProfileError(f"profile {self.name}: {IGNITION_LAMBDA}={raw!r} is not a number") from None
 
+    def ignition_rate(self, map_lambda: float) -> float:
+        """The random ignition rate on a map whose own config sets `map_lambda`: the profile's overlay wins,
+        as it does on the kernel."""
+        lam = self.ignition_lambda
+        return float(map_lambda) if lam is None else lam
+
     @property
     def score(self) -> str | None:
         """'legacy' or 'rsl21': the score function the profile selects; None where the map's own applies."""

@@ -5,12 +5,12 @@ Cases (best of ``--repeat`` runs each):
 - test map and Sakae, free burn: the fire model's step alone, and the whole env step (0 brigades);
 - test map, two brigades (fires at 953 and 940, the `adf` strategy): the whole episode, split into the fire
   model's step, the decision module's ``choose`` and the rest of the env (tactics, water, civilians,
-  ignition, score, view);
+  ignition, score, view), with the omniscient view and with line-of-sight perception, interleaved;
 - Sakae fire-era scenario (7 fires, 48 brigades, 300 civilians, `adf`): the same split.
 
 Targets (issue 4): a 300-step Sakae free burn from one ignition (187376) ≤ 0.4 s with the precomputation
 cached (the real Java fire core needs ≈ 0.84 s warm), and a 300-step test-map episode with two brigades
-≤ 0.1 s (the real kernel needs ≈ 375 s).
+≤ 0.1 s (the real kernel needs ≈ 375 s); with perception ≤ 0.2 s (issue 12).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ JAVA_SAKAE_FREE_BURN_S = 0.84  # real fire core, warm, 300 steps (issue 4)
 KERNEL_TEST_EPISODE_S = 375.0  # real kernel, 300-step test-map episode with two brigades (issue 4)
 TARGET_SAKAE_S = 0.4
 TARGET_TEST_EPISODE_S = 0.1
+TARGET_TEST_EPISODE_LOS_S = 0.2  # the same episode with line-of-sight perception (issue 12)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -90,6 +91,8 @@ def _episode(env, strategy_name: str, steps: int, repeat: int) -> dict[str, floa
         choose = _Timed(strategy.choose)
         strategy.choose = choose
         env.reset(seed=r)
+        if getattr(env, "sight", None) is not None:
+            env.sight.forget_positions()  # no credit for positions the warm-up run already saw from
         fire_step = _Timed(env.fire.step)
         env.fire.step = fire_step
         t = time.perf_counter()
@@ -146,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
     test_params = FireParams.from_config(maps / "test" / "config")
     sakae_params = FireParams.from_config(maps / "sakae" / "config")
     era_cfg = read_map_config(maps / "sakae-fire-era")
+    test_cfg = read_map_config(maps / "test")
     era_params = FireParams.from_config(maps / "sakae-fire-era" / "config")
 
     say("precomputation (cached on disk after the first run) ...")
@@ -169,15 +173,24 @@ def run(args: argparse.Namespace) -> int:
         out[f"{name}_fire_free_burn_s"] = fire_best
         out[f"{name}_env_free_burn_s"] = env_best
 
-    say("test map, two brigades ...")
+    say("test map, two brigades, omniscient view and line-of-sight perception, interleaved ...")
     scen = dataclasses.replace(test.scenario, fires=TEST_FIRES)
-    env = FireEnv(dataclasses.replace(test, scenario=scen), n_brigades=2, params=test_params, steps=steps,
-                  early_termination=False)
-    out["test_episode_2_brigades"] = _episode(env, "adf", steps, repeat)
+    envs = {mode: FireEnv(dataclasses.replace(test, scenario=scen), n_brigades=2, params=test_params, steps=steps,
+                          early_termination=False, perception=mode, perception_config=test_cfg.perception)
+            for mode in ("omniscient", "los")}
+    best: dict[str, dict[str, float]] = {}
+    for _ in range(repeat):  # alternate, so a change of machine load hits both figures alike
+        for mode, env in envs.items():
+            e = _episode(env, "adf", steps, 1)
+            if mode not in best or e["total_s"] < best[mode]["total_s"]:
+                best[mode] = e
+    out["test_episode_2_brigades"] = best["omniscient"]
+    out["test_episode_2_brigades_los"] = best["los"]
 
     say("Sakae fire-era scenario ...")
     env = FireEnv(sakae_era, params=era_params, fire_config=era_cfg.fire_config, steps=steps,
-                  ignition=IgnitionParams(random_lambda=era_cfg.random_lambda), early_termination=False)
+                  ignition=IgnitionParams(random_lambda=era_cfg.random_lambda), early_termination=False,
+                  perception_config=era_cfg.perception)
     out["sakae_era_brigades"] = env.n_brigades
     out["sakae_era_episode"] = _episode(env, "adf", steps, max(1, repeat - 2))
 
@@ -191,6 +204,10 @@ def run(args: argparse.Namespace) -> int:
         "test_episode_target_s": TARGET_TEST_EPISODE_S,
         "test_episode_ok": ep["total_s"] <= TARGET_TEST_EPISODE_S,
         "test_episode_speedup_vs_kernel": KERNEL_TEST_EPISODE_S / ep["total_s"],
+        "test_episode_los_s": out["test_episode_2_brigades_los"]["total_s"],
+        "test_episode_los_target_s": TARGET_TEST_EPISODE_LOS_S,
+        "test_episode_los_ok": out["test_episode_2_brigades_los"]["total_s"] <= TARGET_TEST_EPISODE_LOS_S,
+        "test_episode_los_vs_omniscient": out["test_episode_2_brigades_los"]["total_s"] / ep["total_s"],
     }
     if args.json:
         print(json.dumps(out, sort_keys=True))
@@ -208,8 +225,10 @@ def run(args: argparse.Namespace) -> int:
     row("sakae: fire model step", out["sakae_fire_free_burn_s"])
     row("sakae: whole env step", out["sakae_env_free_burn_s"])
     print(f"  {'':<44} env / fire = {out['sakae_env_free_burn_s'] / out['sakae_fire_free_burn_s']:.2f}")
-    for title, key in (("test map, 2 brigades, adf:", "test_episode_2_brigades"),
-                       (f"sakae fire-era, {out['sakae_era_brigades']} brigades, adf:", "sakae_era_episode")):
+    for title, key in (("test map, 2 brigades, adf, omniscient view:", "test_episode_2_brigades"),
+                       ("test map, 2 brigades, adf, line-of-sight perception:", "test_episode_2_brigades_los"),
+                       (f"sakae fire-era, {out['sakae_era_brigades']} brigades, adf, line of sight:",
+                        "sakae_era_episode")):
         e = out[key]
         print(title)
         row("whole episode", e["total_s"])
@@ -222,6 +241,9 @@ def run(args: argparse.Namespace) -> int:
           f"{ok[t['sakae_free_burn_ok']]}; {t['sakae_speedup_vs_java']:.1f}× the Java fire core (0.84 s)")
     print(f"target: test-map 2-brigade episode {t['test_episode_s']:.4f} s ≤ {TARGET_TEST_EPISODE_S} s "
           f"{ok[t['test_episode_ok']]}; {t['test_episode_speedup_vs_kernel']:.0f}× the real kernel (375 s)")
+    print(f"target: test-map 2-brigade episode with perception {t['test_episode_los_s']:.4f} s ≤ "
+          f"{TARGET_TEST_EPISODE_LOS_S} s {ok[t['test_episode_los_ok']]}; "
+          f"{t['test_episode_los_vs_omniscient']:.2f}× the omniscient episode")
     return 0
 
 

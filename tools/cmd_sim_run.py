@@ -91,8 +91,8 @@ def run(args: argparse.Namespace) -> int:
     world = get_profile(args.profile)
     if args.lam is not None:
         lam = args.lam
-    else:  # the profile's overlay wins over the map's config, as on the kernel
-        lam = cfg.random_lambda if world.ignition_lambda is None else world.ignition_lambda
+    else:
+        lam = world.ignition_rate(cfg.random_lambda)
     env = FireEnv(city, n_brigades=args.brigades, profile=world, fire_config=cfg.fire_config,
                   params=params, steps=steps, ignition=IgnitionParams(random_lambda=lam), extra_fires=extra,
                   perception=args.perception, perception_config=cfg.perception)

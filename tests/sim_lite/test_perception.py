@@ -246,3 +246,16 @@ def test_los_episodes_are_reproducible(test_city) -> None:
             for _ in range(2)]
     assert runs[0].history == runs[1].history
     assert runs[0].extinguish_accepted > 0  # the brigades found the fires by sight and fought them
+
+
+def test_per_area_sight_comes_back_from_the_disk_cache(monkeypatch, tmp_path, test_city) -> None:
+    import sim_lite.perception as perception
+
+    monkeypatch.setenv("FIREBRIGADE_CACHE", str(tmp_path))
+    monkeypatch.setattr(perception, "DISK_CACHE_MIN_AREAS", 1)
+    fresh = LineOfSight(test_city)  # casts from every area centre and stores the result
+    assert len(list(tmp_path.glob("los-*.npz"))) == 1
+    monkeypatch.setattr(perception.LineOfSight, "_cast", lambda *a: pytest.fail("cast despite the cache"))
+    cached = LineOfSight(test_city)
+    for x, y in np.concatenate([test_city.building_xy, test_city.road_xy]).tolist():
+        assert cached.buildings_seen(x, y).tolist() == fresh.buildings_seen(x, y).tolist()

@@ -1,0 +1,80 @@
+"""`firebrigade fidelity episodes`: figures of both worlds per checkpoint, ranges, saved kernel results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tools import fidelity as fd
+from tools.cli import main
+
+DATA = Path(__file__).parent / "kernel" / "data"
+
+
+def series(values: dict[str, list[float]]) -> fd.Series:
+    return fd.Series(**{m: np.asarray(values[m], dtype=np.float64) for m in fd.METRICS})
+
+
+def test_kernel_figures_from_the_recorded_fire_era_game_log() -> None:
+    s = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
+    logged = json.loads((DATA / "test-fire-era-300.scores.json").read_text())["scores"]
+    assert s.steps == 300 == len(logged)
+    assert np.all(np.diff(s.extinguish) >= 0) and np.all(np.diff(s.water) >= 0)  # cumulative
+    assert s.water[-1] == 3000 * s.extinguish[-1]  # every command poured a full 3000, none were refused
+    assert np.all(np.diff(s.burnt_out) >= 0) and s.burnt_out[-1] > 0
+    assert 0 < s.sqrt_b[-1] < s.sqrt_b[0] <= 1
+
+
+def test_ranges_and_which_kernel_values_fall_inside() -> None:
+    steps = 300
+    sims = [series({"sqrt_b": [0.5 + 0.01 * k] * steps, "burnt_out": [k] * steps, "on_fire": [1] * steps,
+                    "extinguish": [0] * steps, "water": [0] * steps}) for k in range(11)]
+    kernel = [series({"sqrt_b": [0.52] * steps, "burnt_out": [3] * steps, "on_fire": [1] * steps,
+                      "extinguish": [0] * steps, "water": [0] * steps}),
+              series({"sqrt_b": [0.9] * steps, "burnt_out": [3] * steps, "on_fire": [1] * steps,
+                      "extinguish": [0] * steps, "water": [0] * steps})]
+    report = fd.report_json(sims, kernel, steps, {"map": "m"}, [1, 2])
+    last = report["checkpoints"][-1]
+    assert last["step"] == 300 and last["sqrt_b"]["sim_range"] == pytest.approx([0.51, 0.59])
+    assert last["sqrt_b"]["inside"] == [True, False] and last["burnt_out"]["inside"] == [True, True]
+    assert report["final_inside"]["count"] == 1 and report["final_inside"]["of"] == 2
+    assert report["sim"]["final"]["burnt_out"] == list(range(11))
+    assert report["kernel"]["final"]["sqrt_b"] == [0.52, 0.9]
+    # Saved kernel runs come back with the same checkpoint figures.
+    runs, seeds = fd.kernel_runs_from_json(json.loads(json.dumps(report)), "saved.json")
+    assert seeds == [1, 2] and [r.checkpoints() for r in runs] == report["kernel"]["runs"]
+    assert [r.at(300)["sqrt_b"] for r in runs] == [0.52, 0.9]
+
+
+def test_a_file_without_kernel_runs_is_one_clear_error(tmp_path, capsys, maps_dir) -> None:
+    bad = tmp_path / "x.json"
+    bad.write_text('{"sim": {}}')
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--kernel-results", str(bad)])
+    err = capsys.readouterr().err
+    assert code != 0 and "not a fidelity --json result with kernel runs" in err and "Traceback" not in err
+
+
+def test_sim_lite_side_end_to_end_with_saved_kernel_results(tmp_path, capsys, maps_dir) -> None:
+    """sim_lite on the test map's fire scenario, against kernel runs read back from a file."""
+    first = tmp_path / "first.json"
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "extinguish_nearest_to_me",
+                 "--seeds", "2", "--steps", "30", "--json", "--json-file", str(first)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [c["step"] for c in out["checkpoints"]] == [25]
+    assert len(out["sim"]["final"]["sqrt_b"]) == 2 and out["kernel"]["final"]["sqrt_b"] == []
+    # Pretend seed 0's run happened twice on the kernel: against seed 0 alone (a range of one value) both lie
+    # inside it.
+    run0 = out["sim"]["runs"][0]
+    out["kernel"] = {"seeds": [1, 2], "runs": [run0, run0]}
+    saved = tmp_path / "kernel.json"
+    saved.write_text(json.dumps(out))
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "extinguish_nearest_to_me",
+                 "--seeds", "1", "--steps", "30", "--kernel-results", str(saved)])
+    text = capsys.readouterr().out
+    assert code == 0 and "| 25 |" in text and "kernel seeds [1, 2]" in text
+    assert "both inside sim_lite's range in 2 of 2 kernel runs" in text

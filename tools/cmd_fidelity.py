@@ -1,0 +1,193 @@
+"""`firebrigade fidelity episodes`: the same scenario and strategy K times in sim_lite and on the real kernel.
+
+Prints, per checkpoint step, sim_lite's 10–90 % range of √B, buildings burnt out, buildings on fire,
+extinguish commands and water used beside the kernel's values, and which kernel values fall inside
+(`tools.fidelity`). Kernel values come from live runs (`--rcrs-home`, one fresh kernel per seed of
+`--kernel-seeds`; wrap the command in `flock` so one kernel runs at a time on a shared machine) or from a
+previous run's `--json` output (`--kernel-results FILE`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agent.atomic import atomic_write
+from tools import fidelity as fd
+from tools.cli import UsageError, load_qtable
+
+HELP = "episode fidelity: sim_lite's seed range against the real kernel's runs, per checkpoint step"
+
+
+def _seed_list(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.replace(" ", "").split(","):
+        if not part:
+            continue
+        lo, _, hi = part.partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected seeds like 1-5 or 1,3,7, got {text!r}") from None
+        if a > b or a < 0:
+            raise argparse.ArgumentTypeError(f"bad seed range {part!r}")
+        out.extend(range(a, b + 1))
+    if not out:
+        raise argparse.ArgumentTypeError("no kernel seeds given")
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--map", required=True, metavar="DIR|NAME",
+                   help="an RCRS map directory, or a map name (under --rcrs-home's maps/, else the shared maps)")
+    p.add_argument("--scenario", type=Path, help="scenario file (default: the kernel launcher's for the map)")
+    p.add_argument("--profile", default="fire-era", choices=("fire-era", "head"),
+                   help="world profile both worlds play (default fire-era)")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--strategy", help="fixed strategy (extinguish_easiest, ..., adf)")
+    who.add_argument("--qtable", type=Path, help="Q-table played greedily")
+    p.add_argument("--seeds", type=int, default=20, help="sim_lite episodes, seeds 0..K-1 (default 20)")
+    p.add_argument("--steps", type=int, default=300, help="steps per episode (default 300)")
+    p.add_argument("--rcrs-home", type=Path, help="a built rcrs-server checkout: play the kernel runs live")
+    p.add_argument("--kernel-seeds", type=_seed_list, default=list(range(1, 6)),
+                   help="kernel random.seed of the live runs (default 1-5)")
+    p.add_argument("--kernel-results", type=Path, metavar="FILE",
+                   help="without --rcrs-home: the kernel runs of an earlier run's --json output")
+    p.add_argument("--run-dir", type=Path, help="with --rcrs-home: kernel run folders (default: a temp folder)")
+    p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
+    p.add_argument("--perception", choices=("los", "omniscient"), default="los",
+                   help="sim_lite's brigades see by line of sight (default) or see everything")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
+
+
+def _map_dir(arg: str, rcrs_home: Path | None) -> Path:
+    from tools.evaluation import default_maps_dir
+
+    path = Path(arg).expanduser()
+    if path.is_dir():
+        return path.resolve()
+    for base in ([rcrs_home / "maps"] if rcrs_home else []) + [default_maps_dir()]:
+        if (base / arg / "map" / "map.gml").is_file():
+            return (base / arg).resolve()
+    raise UsageError(f"--map {arg}: no such map directory or map name")
+
+
+def _player(args: argparse.Namespace):
+    from agent.decision.policy import QPolicy
+    from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+
+    if args.qtable is not None:
+        table = load_qtable(args.qtable, profile=args.profile)
+        return lambda seed: QPolicy(table.copy())
+    if args.strategy not in STRATEGY_NAMES:
+        raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(STRATEGY_NAMES)}")
+    import numpy as np
+
+    return lambda seed: make_strategy(args.strategy, rng=np.random.default_rng(seed))
+
+
+def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, player, say) -> list[fd.Series]:
+    import tempfile
+
+    from agent import client
+    from tools import kernel
+
+    root = args.run_dir.resolve() if args.run_dir else Path(tempfile.mkdtemp(prefix="firebrigade-fidelity-"))
+    out = []
+    for k, seed in enumerate(args.kernel_seeds, 1):
+        say(f"kernel run {k}/{len(args.kernel_seeds)} (random.seed {seed}), logs in {root / f'seed{seed}'} ...")
+        try:
+            with kernel.launch(args.rcrs_home, str(map_dir), scenario=scenario, profile=args.profile,
+                               timesteps=args.steps, run_dir=root / f"seed{seed}", netns=args.netns,
+                               seed=seed) as handle:
+                summary = client.run_brigades_sync("127.0.0.1", handle.port, "all", player(seed))
+                if summary.connected <= 0 or summary.exit_code != 0:
+                    raise UsageError(f"kernel seed {seed}: the brigades did not play the run ({summary.reason})")
+                result = handle.wait(timeout=1800.0)
+        except kernel.KernelError as exc:
+            raise UsageError(f"kernel seed {seed}: {str(exc).splitlines()[0]}") from None
+        out.append(fd.kernel_series(Path(result.game_log)))
+    return out
+
+
+def _table(report: dict) -> str:
+    lines = [f"fidelity: {report['map']} / {report['scenario']}, profile {report['profile']}, "
+             f"{report['player']}; sim_lite seeds 0-{len(report['sim']['final']['sqrt_b']) - 1} "
+             f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'}",
+             "sim_lite range is its 10-90 % quantiles; kernel values marked * lie outside it", ""]
+    head = "| step | " + " | ".join(fd.METRICS) + " |"
+    lines += [head, "|---|" + "---|" * len(fd.METRICS)]
+    for row in report["checkpoints"]:
+        cells = []
+        for m in fd.METRICS:
+            r = row[m]
+            lo, hi = r["sim_range"]
+            fmt = "{:.3f}" if m == "sqrt_b" else "{:.0f}"
+            kv = " ".join(fmt.format(v) + ("" if ok else "*") for v, ok in zip(r["kernel"], r["inside"], strict=True))
+            cells.append(f"{fmt.format(lo)}–{fmt.format(hi)}" + (f" / {kv}" if kv else ""))
+        lines.append(f"| {row['step']} | " + " | ".join(cells) + " |")
+    fin = report.get("final_inside")
+    if fin:
+        lines += ["", f"final √B and burnt-out both inside sim_lite's range in {fin['count']} of {fin['of']} kernel "
+                      f"runs; mean final √B kernel − sim_lite = {fin['mean_sqrt_b_difference']:+.3f}"]
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seeds < 1 or args.steps < 1:
+        raise UsageError("--seeds and --steps must be at least 1")
+    if args.rcrs_home is not None and args.kernel_results is not None:
+        raise UsageError("give --rcrs-home (live kernel runs) or --kernel-results FILE, not both")
+    rcrs_home = Path(args.rcrs_home).resolve() if args.rcrs_home else None
+    if rcrs_home is not None and not rcrs_home.is_dir():
+        raise UsageError(f"--rcrs-home {rcrs_home}: no such directory")
+    map_dir = _map_dir(args.map, rcrs_home)
+    player = _player(args)
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    kernel_runs: list[fd.Series] = []
+    kernel_seeds: list[int] = []
+    if args.kernel_results is not None:
+        try:
+            data = json.loads(args.kernel_results.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--kernel-results {args.kernel_results}: cannot read ({exc})") from None
+        try:
+            kernel_runs, kernel_seeds = fd.kernel_runs_from_json(data, str(args.kernel_results))
+        except fd.FidelityError as exc:
+            raise UsageError(str(exc)) from None
+
+    with fd.temp_workdir() as work:
+        try:
+            scenario = fd.kernel_scenario_file(map_dir, args.scenario, Path(work))
+            env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception)
+        except fd.FidelityError as exc:
+            raise UsageError(str(exc)) from None
+        sim_runs = []
+        for seed in range(args.seeds):
+            if not args.json and seed % 5 == 0:
+                say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
+            sim_runs.append(fd.sim_series(env, player, seed))
+        if rcrs_home is not None:
+            args.rcrs_home = rcrs_home
+            kernel_runs = _live_runs(args, map_dir, scenario, player, say)
+            kernel_seeds = list(args.kernel_seeds)
+
+    meta = {"map": map_dir.name, "scenario": args.scenario.name if args.scenario else "the launcher's default",
+            "profile": args.profile, "player": f"qtable {args.qtable.name}" if args.qtable else args.strategy,
+            "perception": args.perception, "steps": args.steps}
+    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds)
+    text = json.dumps(report, sort_keys=True)
+    if args.json_file is not None:
+        atomic_write(args.json_file, text + "\n")
+    print(text if args.json else _table(report), end="\n" if args.json else "")
+    return 0
+
+
+def register(cli) -> None:  # noqa: ANN001 - tools.cli.CommandLine
+    cli.command("fidelity episodes", help=HELP, add_arguments=add_arguments, run=run)

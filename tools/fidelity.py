@@ -1,0 +1,287 @@
+"""Episode fidelity: the same scenario and strategy played K times in sim_lite and on the real kernel.
+
+Per checkpoint step (25, 50, 100, 150, 200, 300) both worlds give the same figures of the world:
+
+- `sqrt_b`: the legacy score's building term √B;
+- `burnt_out`: buildings at fieryness 8; `on_fire`: buildings at 1–3;
+- `extinguish`: extinguish commands sent up to that step; `water`: water the brigades' tanks lost up to it
+  (what reached the fires, less any refill taken in the same step).
+
+sim_lite's K seeds give a range (10 % and 90 % quantiles) for each figure; each kernel run's value is then
+inside or outside it. sim_lite plays in the world profile's sim_lite form (its civilians, its random ignition
+rate, line-of-sight perception, the sample civilians' walk, the collapse simulator's earthquake), on the same
+map and scenario the kernel launcher would use, with the map's fire and perception config.
+
+Kernel figures come from the run's game log (`tools.kernel.gamelog.records`): fieryness from the updates,
+each brigade's WATER_QUANTITY from the updates, AKExtinguish from the logged commands.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol import decode_changeset, decode_entities, iter_fields, read_varint, schema
+from protocol.errors import ProtocolError
+from protocol.messages import AKExtinguish, decode_message
+from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
+from sim_lite.score import Scorer
+
+log = logging.getLogger(__name__)
+
+CHECKPOINTS = (25, 50, 100, 150, 200, 300)
+METRICS = ("sqrt_b", "burnt_out", "on_fire", "extinguish", "water")
+LOW_Q, HIGH_Q = 0.10, 0.90
+
+
+class FidelityError(Exception):
+    """Bad input (an unreadable results file, a map or scenario that cannot be played): one clear message."""
+
+
+@dataclass(frozen=True)
+class Series:
+    """One run's figures after every step 1..T: arrays [T] per metric."""
+
+    sqrt_b: np.ndarray
+    burnt_out: np.ndarray
+    on_fire: np.ndarray
+    extinguish: np.ndarray  # cumulative
+    water: np.ndarray  # cumulative
+
+    @property
+    def steps(self) -> int:
+        return int(self.sqrt_b.shape[0])
+
+    def at(self, step: int) -> dict[str, float]:
+        """The figures after `step` (the last step run if the run was shorter)."""
+        k = min(step, self.steps) - 1
+        return {m: float(getattr(self, m)[k]) for m in METRICS}
+
+    def checkpoints(self, checkpoints: Sequence[int] = CHECKPOINTS) -> dict[str, dict[str, float]]:
+        return {str(c): self.at(c) for c in checkpoints if c <= self.steps}
+
+    @staticmethod
+    def of(rows: Sequence[dict[str, float]]) -> Series:
+        """From per-step rows {sqrt_b, burnt_out, on_fire, extinguish, water} (the last two per step)."""
+        col = {m: np.array([r[m] for r in rows], dtype=np.float64) for m in METRICS}
+        col["extinguish"] = np.cumsum(col["extinguish"])
+        col["water"] = np.cumsum(col["water"])
+        return Series(**col)
+
+
+# ------------------------------------------------------------------------------------------- sim_lite
+
+
+def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> Series:
+    """Play one sim_lite episode to its last step and record the figures after every step."""
+    from sim_lite.env import run_episode
+
+    scorer = Scorer(env.city.ground_area * env.city.floors, env.city.importance)
+    rows: list[dict[str, float]] = []
+    tank = [np.full(env.n_brigades, env.config.tank_maximum, dtype=np.int64)]  # every tank is full at reset
+
+    def on_step(view, info) -> None:  # noqa: ANN001 - run_episode's callback
+        fier = np.asarray(info["fieryness_counts"])
+        water = env.brigades.water.astype(np.int64)
+        lost = int(np.maximum(tank[0] - water, 0).sum())
+        tank[0] = water.copy()
+        rows.append({"sqrt_b": math.sqrt(scorer.building_ratio(env._fier)), "burnt_out": int(fier[8]),
+                     "on_fire": int(fier[1:4].sum()), "extinguish": int(info["extinguish_sent"]), "water": lost})
+
+    run_episode(env, strategy_factory(seed), seed=seed, on_step=on_step)
+    return Series.of(rows)
+
+
+def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los"):
+    """The sim_lite env of a fidelity run (see the module docstring)."""
+    from sim_lite.env import FireEnv, read_map_config
+    from sim_lite.fire import FireParams
+    from sim_lite.gml import MapError, load_map
+    from sim_lite.ignition import IgnitionParams
+    from sim_lite.world_profile import get_profile
+
+    try:
+        city = load_map(map_dir, scenario_path)
+        cfg = read_map_config(map_dir)
+        params = FireParams.from_config(map_dir / "config") if (map_dir / "config").is_dir() else FireParams()
+    except (MapError, ValueError) as exc:
+        raise FidelityError(str(exc)) from None
+    world = get_profile(profile)
+    lam = world.ignition_rate(cfg.random_lambda)
+    return FireEnv(city, profile=world, fire_config=cfg.fire_config, params=params, steps=steps,
+                   ignition=IgnitionParams(random_lambda=lam), early_termination=False, civilians_walk=True,
+                   collapse=True, perception=perception, perception_config=cfg.perception)
+
+
+def kernel_scenario_file(map_dir: Path, scenario: Path | None, workdir: Path) -> Path | None:
+    """The scenario the kernel launcher would play on this map: the given file, else its default for the map
+    (the shipped fire scenario), written to `workdir` so sim_lite reads the very same one."""
+    if scenario is not None:
+        return scenario
+    from tools.kernel.errors import KernelError
+    from tools.kernel.gmlmap import read_map_areas
+    from tools.kernel.scenario import write_scenario
+    from tools.kernel.scenarios import default_scenario
+
+    try:
+        scen, origin = default_scenario(map_dir.name, read_map_areas(map_dir / "map" / "map.gml"))
+    except KernelError as exc:
+        raise FidelityError(str(exc)) from None
+    path = workdir / "scenario.xml"
+    write_scenario(scen, path, comment=f"firebrigade fidelity: {origin}")
+    return path
+
+
+# ------------------------------------------------------------------------------------------- kernel
+
+
+_COMMAND = 3
+_INITIAL_CONDITIONS = 2
+_UPDATE = 6
+
+
+def kernel_series(game_log: Path) -> Series:
+    """The figures after every logged step of a kernel run, from its game log."""
+    from tools.kernel.errors import KernelRunError
+    from tools.kernel.gamelog import records
+
+    fier: np.ndarray | None = None
+    index: dict[int, int] = {}
+    water: dict[int, int] = {}
+    scorer: Scorer | None = None
+    extinguish: dict[int, int] = {}
+    rows: list[dict[str, float]] = []
+    try:
+        for number, payload in records(Path(game_log)):
+            if number == _INITIAL_CONDITIONS:
+                protos = [schema.EntityProto.FromString(payload[s:e])
+                          for f, _wt, s, e in iter_fields(payload, 0, len(payload)) if f == 1]
+                entities = decode_entities(protos)
+                buildings = [e for e in entities if e.urn in BUILDING_TYPES
+                             and e.value(PropertyURN.BUILDING_AREA_TOTAL) is not None]
+                index = {b.id: i for i, b in enumerate(buildings)}
+                fier = np.array([int(b.value(PropertyURN.FIERYNESS, 0)) for b in buildings], dtype=np.int64)
+                area = np.array([int(b.value(PropertyURN.BUILDING_AREA_TOTAL)) for b in buildings], dtype=np.float64)
+                imp = np.array([int(b.value(PropertyURN.IMPORTANCE, 1)) for b in buildings], dtype=np.float64)
+                scorer = Scorer(area, imp)
+                water = {e.id: int(e.value(PropertyURN.WATER_QUANTITY, 0)) for e in entities
+                         if e.urn == EntityURN.FIRE_BRIGADE}
+            elif number == _COMMAND:
+                time, n = 0, 0
+                for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
+                    if f == 1:
+                        time = read_varint(payload, s, e)[0]
+                    elif f == 2 and isinstance(decode_message(payload[s:e]), AKExtinguish):
+                        n += 1
+                extinguish[int(time)] = extinguish.get(int(time), 0) + n
+            elif number == _UPDATE and fier is not None and scorer is not None:
+                time, changes = 0, None
+                for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
+                    if f == 1:
+                        time = read_varint(payload, s, e)[0]
+                    elif f == 2:
+                        changes = decode_changeset(schema.ChangeSetProto.FromString(payload[s:e]))
+                lost = 0
+                if changes is not None:
+                    for c in changes.changes:
+                        if c.id in index:
+                            v = c.value(PropertyURN.FIERYNESS)
+                            if v is not None:
+                                fier[index[c.id]] = int(v)
+                        elif c.id in water:
+                            v = c.value(PropertyURN.WATER_QUANTITY)
+                            if v is not None:
+                                lost += max(water[c.id] - int(v), 0)
+                                water[c.id] = int(v)
+                rows.append({"sqrt_b": math.sqrt(scorer.building_ratio(fier)),
+                             "burnt_out": int(np.count_nonzero(fier == 8)),
+                             "on_fire": int(np.count_nonzero((fier >= 1) & (fier <= 3))),
+                             "extinguish": extinguish.get(int(time), 0), "water": lost})
+    except (ProtocolError, ValueError) as exc:
+        raise KernelRunError(f"{game_log}: unreadable game log ({exc})") from None
+    if fier is None:
+        raise KernelRunError(f"{game_log} holds no initial world (not a complete rcrs-server game log?)")
+    return Series.of(rows)
+
+
+# ------------------------------------------------------------------------------------------- comparing
+
+
+def quantile_range(values: Sequence[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=np.float64)
+    return float(np.quantile(a, LOW_Q)), float(np.quantile(a, HIGH_Q))
+
+
+def compare(sim: Sequence[Series], kernel: Sequence[Series], checkpoints: Sequence[int] = CHECKPOINTS) -> dict:
+    """Per checkpoint and metric: sim_lite's 10–90 % range, the kernel's values and which lie inside."""
+    rows = []
+    for c in checkpoints:
+        row: dict[str, Any] = {"step": c}
+        for m in METRICS:
+            sv = [s.at(c)[m] for s in sim]
+            kv = [k.at(c)[m] for k in kernel]
+            lo, hi = quantile_range(sv) if sv else (math.nan, math.nan)
+            row[m] = {"sim_range": [lo, hi], "sim_mean": float(np.mean(sv)) if sv else math.nan,
+                      "kernel": kv, "inside": [bool(lo <= v <= hi) for v in kv]}
+        rows.append(row)
+    return {"checkpoints": rows}
+
+
+def final_values(series: Sequence[Series], steps: int) -> dict[str, list[float]]:
+    return {"sqrt_b": [s.at(steps)["sqrt_b"] for s in series], "burnt_out": [s.at(steps)["burnt_out"] for s in series]}
+
+
+def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, meta: dict,
+                kernel_seeds: Sequence[int]) -> dict:
+    cps = tuple(c for c in CHECKPOINTS if c <= steps)
+    saved = tuple(sorted({*cps, steps}))  # the runs keep the last step too, so a saved file gives the finals
+    out = {**meta, **compare(sim, kernel, cps),
+           "sim": {"seeds": list(range(len(sim))), "final": final_values(sim, steps),
+                   "runs": [s.checkpoints(saved) for s in sim]},
+           "kernel": {"seeds": list(kernel_seeds), "final": final_values(kernel, steps),
+                      "runs": [k.checkpoints(saved) for k in kernel]}}
+    if kernel:
+        fs, fk = out["sim"]["final"], out["kernel"]["final"]
+        lo_b, hi_b = quantile_range(fs["sqrt_b"])
+        lo_n, hi_n = quantile_range(fs["burnt_out"])
+        both = [lo_b <= b <= hi_b and lo_n <= n <= hi_n for b, n in zip(fk["sqrt_b"], fk["burnt_out"], strict=True)]
+        out["final_inside"] = {"both": both, "count": int(sum(both)), "of": len(both),
+                               "mean_sqrt_b_difference": float(np.mean(fk["sqrt_b"]) - np.mean(fs["sqrt_b"]))}
+    return out
+
+
+def kernel_runs_from_json(data: dict, source: str) -> tuple[list[Series], list[int]]:
+    """Kernel runs saved by an earlier run's --json ("kernel": {"runs": [...per checkpoint...], "seeds"})."""
+    try:
+        k = data["kernel"]
+        seeds = [int(s) for s in k["seeds"]]
+        runs = []
+        for run in k["runs"]:
+            steps = sorted(int(c) for c in run)
+            # Only the checkpoints were saved: hold each value from its checkpoint to the next.
+            rows = []
+            for t in range(1, steps[-1] + 1):
+                c = next(s for s in steps if s >= t)
+                rows.append(run[str(c)])
+            col = {m: np.array([r[m] for r in rows], dtype=np.float64) for m in METRICS}
+            runs.append(Series(**col))
+    except (KeyError, TypeError, ValueError, StopIteration, IndexError) as exc:
+        raise FidelityError(f"{source}: not a fidelity --json result with kernel runs ({exc!r})") from None
+    if len(runs) != len(seeds):
+        raise FidelityError(f"{source}: {len(runs)} kernel runs for {len(seeds)} seeds")
+    return runs, seeds
+
+
+def temp_workdir() -> tempfile.TemporaryDirectory:
+    return tempfile.TemporaryDirectory(prefix="firebrigade-fidelity-")
+
+
+__all__ = ["CHECKPOINTS", "METRICS", "Series", "FidelityError", "sim_series", "sim_env", "kernel_series",
+           "compare", "report_json", "kernel_runs_from_json", "kernel_scenario_file", "quantile_range"]
