@@ -75,6 +75,11 @@ def test_episode_loop_commits_table_state_and_csv(tmp_path, start_table):
     assert table.provenance["finetune"]["episodes"] == 4
     assert table.provenance["finetune"]["from_table"] == "pretrained.npz"
     assert "/" not in table.provenance["finetune"]["map"]
+    # Fine-tuned in the kernel's fire-era world, recorded once (not nested per episode); the start table
+    # recorded none.
+    assert table.world_profile == "fire-era"
+    assert table.provenance["world"] == {"profile": "fire-era", "perception": "los", "ignitions": "profile",
+                                         "simulator": "rcrs-server"}
     assert float(table.values.sum()) > 0  # the episodes' learning reached the saved table
     state = ft.load_state(ft.state_path_for(out))
     assert state.episodes_done == 4 and state.table_sha256 == ft.sha256_of(out)

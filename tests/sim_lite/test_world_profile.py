@@ -112,3 +112,20 @@ def test_a_malformed_profile_line_is_named() -> None:
     with pytest.raises(ProfileError, match=r"x\.cfg:1"):
         parse_cfg("no separator", "x.cfg")
     assert [(e.key, e.append) for e in parse_cfg("a: 1\na +: 2")] == [("a", False), ("a", True)]
+
+
+def test_tables_record_their_world_and_older_tables_are_read_by_their_provenance(tmp_path) -> None:
+    from agent.decision.qtable import QTable
+
+    t = QTable.zeros(provenance={"simulator": "sim_lite"})
+    assert t.world_profile == "paper"  # sim_lite trained only in today's paper world before profiles
+    assert QTable.zeros(provenance={"finetune": {"episodes": 3}}).world_profile == "fire-era"
+    assert QTable.zeros().world_profile is None
+    t.record_world("paper", perception="omniscient")
+    t.record_world("fire-era", perception="los")
+    t.record_world("fire-era", perception="los")  # the same world again changes nothing
+    t.save(tmp_path / "t.npz")
+    back = QTable.load(tmp_path / "t.npz")
+    assert back.world_profile == "fire-era"
+    assert back.provenance["world"] == {"profile": "fire-era", "perception": "los",
+                                        "before": {"profile": "paper", "perception": "omniscient"}}

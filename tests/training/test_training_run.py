@@ -52,6 +52,10 @@ def test_train_cli_writes_table_csv_and_json(tmp_path, capsys):
     assert prov["seed"] == 5 and prov["made_by"] == "firebrigade train"
     assert [lesson["lesson"] for lesson in prov["lessons"]] == [1, 2]
     assert prov["hyperparameters"]["alpha"] == 0.7 and prov["hyperparameters"]["gamma"] == 0.5
+    # The world it was trained in, so a table played elsewhere can say so.
+    assert prov["world"] == {"profile": "paper", "perception": "omniscient", "ignitions": "staged",
+                             "simulator": "sim_lite"}
+    assert table.world_profile == "paper"
 
 
 def test_same_seed_same_table(tmp_path, capsys):
