@@ -98,18 +98,23 @@ def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, p
     root = args.run_dir.resolve() if args.run_dir else Path(tempfile.mkdtemp(prefix="firebrigade-fidelity-"))
     out = []
     for k, seed in enumerate(args.kernel_seeds, 1):
-        say(f"kernel run {k}/{len(args.kernel_seeds)} (random.seed {seed}), logs in {root / f'seed{seed}'} ...")
-        try:
-            with kernel.launch(args.rcrs_home, str(map_dir), scenario=scenario, profile=args.profile,
-                               timesteps=args.steps, run_dir=root / f"seed{seed}", netns=args.netns,
-                               seed=seed) as handle:
-                summary = client.run_brigades_sync("127.0.0.1", handle.port, "all", player(seed))
-                if summary.connected <= 0 or summary.exit_code != 0:
-                    raise UsageError(f"kernel seed {seed}: the brigades did not play the run ({summary.reason})")
-                result = handle.wait(timeout=1800.0)
-        except kernel.KernelError as exc:
-            raise UsageError(f"kernel seed {seed}: {str(exc).splitlines()[0]}") from None
-        out.append(fd.kernel_series(Path(result.game_log)))
+        for attempt in (1, 2):  # a run the brigades lost (a reset under load) is played once more
+            run_dir = root / (f"seed{seed}" if attempt == 1 else f"seed{seed}-try{attempt}")
+            say(f"kernel run {k}/{len(args.kernel_seeds)} (random.seed {seed}), logs in {run_dir} ...")
+            try:
+                with kernel.launch(args.rcrs_home, str(map_dir), scenario=scenario, profile=args.profile,
+                                   timesteps=args.steps, run_dir=run_dir, netns=args.netns, seed=seed) as handle:
+                    summary = client.run_brigades_sync("127.0.0.1", handle.port, "all", player(seed))
+                    ok = summary.connected > 0 and summary.exit_code == 0
+                    result = handle.wait(timeout=1800.0) if ok else None
+            except kernel.KernelError as exc:
+                raise UsageError(f"kernel seed {seed}: {str(exc).splitlines()[0]}") from None
+            if result is not None:
+                out.append(fd.kernel_series(Path(result.game_log)))
+                break
+            say(f"kernel seed {seed}: the brigades did not play the run to its end ({summary.reason})")
+        else:
+            raise UsageError(f"kernel seed {seed}: two failed runs; see {root}")
     return out
 
 

@@ -16,6 +16,7 @@ def test_sim_run_json_and_picture(maps_dir, tmp_path, capsys) -> None:
     assert code == 0
     out = json.loads(capsys.readouterr().out)
     assert out["strategy"] == "adf" and out["brigades"] == 2 and out["steps"] <= 60
+    assert out["profile"] == "paper" and out["perception"] == "los"  # the defaults
     assert {"legacy", "rsl21", "score", "reward_sum", "reward_parts", "fieryness_counts"} <= set(out)
     assert sum(out["fieryness_counts"]) == 37 and out["extinguish_accepted"] > 0
     assert png.read_bytes()[:4] == b"\x89PNG"
@@ -54,3 +55,6 @@ def test_bench_sim_json(maps_dir, capsys) -> None:
     assert {"sakae_free_burn_s", "test_episode_s", "sakae_speedup_vs_java", "test_episode_speedup_vs_kernel"} <= set(t)
     ep = out["test_episode_2_brigades"]
     assert ep["total_s"] >= ep["fire_s"] > 0 and ep["choose_calls"] > 0
+    los = out["test_episode_2_brigades_los"]  # the same episode with line-of-sight perception, beside it
+    assert los["total_s"] >= los["fire_s"] > 0
+    assert t["test_episode_los_vs_omniscient"] == pytest.approx(los["total_s"] / ep["total_s"])
