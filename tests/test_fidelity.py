@@ -78,3 +78,56 @@ def test_sim_lite_side_end_to_end_with_saved_kernel_results(tmp_path, capsys, ma
     text = capsys.readouterr().out
     assert code == 0 and "| 25 |" in text and "kernel seeds [1, 2]" in text
     assert "both inside sim_lite's range in 2 of 2 kernel runs" in text
+
+
+class _FakeKernel:
+    """Stands in for `tools.kernel.launch`: records the calls, each run's game log is the recorded one."""
+
+    def __init__(self) -> None:
+        self.calls: list[dict] = []
+        self.port = 40010
+
+    def __call__(self, rcrs_home, map_dir, **kwargs):  # noqa: ANN001, ANN204
+        self.calls.append(kwargs)
+        return self
+
+    def __enter__(self):  # noqa: ANN204
+        return self
+
+    def __exit__(self, *exc) -> None:  # noqa: ANN002
+        return None
+
+    def wait(self, timeout: float):  # noqa: ANN201
+        from types import SimpleNamespace
+
+        return SimpleNamespace(game_log=str(DATA / "test-fire-era-300.log.xz"))
+
+
+def test_live_kernel_runs_one_per_seed_and_a_lost_run_is_played_again(monkeypatch, tmp_path, capsys,
+                                                                      maps_dir) -> None:
+    from types import SimpleNamespace
+
+    from agent import client
+    from tools import kernel
+
+    fake = _FakeKernel()
+    outcomes = iter([1, 0, 0])  # the first run's brigades end badly (exit code 1), then all is well
+
+    def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
+        return SimpleNamespace(connected=4, exit_code=next(outcomes), reason="reset (send failed)")
+
+    monkeypatch.setattr(kernel, "launch", fake)
+    monkeypatch.setattr(client, "run_brigades_sync", brigades)
+    home = tmp_path / "rcrs"
+    home.mkdir()
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3-4", "--run-dir", str(tmp_path),
+                 "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [c["seed"] for c in fake.calls] == [3, 3, 4]
+    assert [Path(c["run_dir"]).name for c in fake.calls] == ["seed3", "seed3-try2", "seed4"]
+    assert all(c["profile"] == "fire-era" and c["timesteps"] == 30 for c in fake.calls)
+    recorded = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
+    assert out["kernel"]["seeds"] == [3, 4]
+    assert out["kernel"]["final"]["sqrt_b"] == [recorded.at(30)["sqrt_b"]] * 2
