@@ -259,3 +259,11 @@ def test_per_area_sight_comes_back_from_the_disk_cache(monkeypatch, tmp_path, te
     cached = LineOfSight(test_city)
     for x, y in np.concatenate([test_city.building_xy, test_city.road_xy]).tolist():
         assert cached.buildings_seen(x, y).tolist() == fresh.buildings_seen(x, y).tolist()
+
+
+def test_from_inside_refuge_960_only_it_and_251_are_seen(test_city) -> None:
+    """Live runs' game logs show a brigade refilling in refuge 960 never sees more than {960, 251}: its walls
+    block the view but for its door (research note of 2026-12-17)."""
+    los = LineOfSight(test_city, use_disk_cache=False)
+    x, y = test_city.building_xy[test_city.building_index(960)]
+    assert set(test_city.building_ids[los.buildings_seen(x, y)].tolist()) == {960, 251}
