@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from agent.atomic import atomic_write
+from sim_lite.world_profile import KERNEL_PROFILES
 from tools import fidelity as fd
 from tools.cli import UsageError, load_qtable
 
@@ -43,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--map", required=True, metavar="DIR|NAME",
                    help="an RCRS map directory, or a map name (under --rcrs-home's maps/, else the shared maps)")
     p.add_argument("--scenario", type=Path, help="scenario file (default: the kernel launcher's for the map)")
-    p.add_argument("--profile", default="fire-era", choices=("fire-era", "head"),
+    p.add_argument("--profile", default="fire-era", choices=KERNEL_PROFILES,
                    help="world profile both worlds play (default fire-era)")
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--strategy", help="fixed strategy (extinguish_easiest, ..., adf)")

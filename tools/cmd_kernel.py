@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_lite.world_profile import KERNEL_PROFILES
 from tools.cli import UsageError
 
 KERNEL_HELP = ("Start an rcrs-server kernel (fire-era profile) headless with all simulators and the sample "
@@ -25,8 +26,9 @@ def _add_kernel_arguments(p: argparse.ArgumentParser) -> None:
                    help="built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME")
     p.add_argument("--map", required=True, help="map name under RCRS_HOME/maps, or a map directory (map/ + config/)")
     p.add_argument("--scenario", help="scenario.xml to run (default: our shipped fire scenario for the map)")
-    p.add_argument("--profile", choices=("fire-era", "head"), default="fire-era",
-                   help="fire-era: legacy score, ignitions, fast steps (default); head: the map's config as shipped")
+    p.add_argument("--profile", choices=KERNEL_PROFILES, default="fire-era",
+                   help="world profile (the one FireEnv(profile=...) reads): fire-era: legacy score, ignitions, "
+                        "fast steps (default); head: the map's config as shipped")
     p.add_argument("--think-time", type=int, metavar="MS", help="longest agent think time per step (ms)")
     p.add_argument("--port", type=int, help="agent port (default: a free even port with port+1 free)")
     p.add_argument("--timesteps", type=int, default=300, help="steps to run (default 300)")

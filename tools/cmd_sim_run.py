@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim_lite.world_profile import DEFAULT_PROFILE, OLD_NAMES, PROFILE_NAMES
 from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
@@ -28,7 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="steps (default: the map's kernel.timesteps, else 300)")
     p.add_argument("--brigades", type=int, help="number of fire brigades (default: the scenario's)")
     p.add_argument("--ignite", help="extra building id(s) lit before step 1, comma-separated")
-    p.add_argument("--profile", choices=("paper", "fire-era", "head", "fire_era"), default="paper",
+    p.add_argument("--profile", choices=(*PROFILE_NAMES, *OLD_NAMES), default=DEFAULT_PROFILE,
                    help="world profile, as `firebrigade kernel --profile`: civilians, random ignitions, score "
                         "(default paper: fire hurts civilians; fire_era is paper's old name)")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
