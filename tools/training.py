@@ -264,24 +264,48 @@ def _fire_model(city: City, params: Any, rng: np.random.Generator) -> FireModel:
     return FireModel(city, params, rng=rng, precomputed=pre)
 
 
-# The world the curriculum trains in (recorded in the table's provenance, "world"): the `paper` profile's
-# civilians, the lessons' staged fires only (no random ignitions), and the whole world in the view.
-TRAINING_PROFILE = "paper"
-TRAINING_PERCEPTION = "omniscient"
-TRAINING_IGNITIONS = "staged"
+@dataclass(frozen=True)
+class TrainingWorld:
+    """The world a curriculum trains in, recorded in the table's provenance ("world").
+
+    The default is the world of the shipped tables: the `paper` profile's civilians (fire hurts them), the
+    lessons' staged fires only (``ignitions="staged"``; ``"profile"`` adds the profile's random ignitions) and
+    the whole world in view (``perception="omniscient"``; ``"los"``: the kernel's line of sight)."""
+
+    profile: str = "paper"
+    perception: str = "omniscient"
+    ignitions: str = "staged"
+
+    def __post_init__(self) -> None:
+        from sim_lite.perception import PERCEPTION_MODES
+        from sim_lite.world_profile import get_profile
+
+        get_profile(self.profile)  # a ProfileError (ValueError) naming an unknown one
+        if self.perception not in PERCEPTION_MODES:
+            raise ValueError(f"unknown perception {self.perception!r}; known: {', '.join(PERCEPTION_MODES)}")
+        if self.ignitions not in ("staged", "profile"):
+            raise ValueError(f"ignitions must be 'staged' or 'profile', got {self.ignitions!r}")
+
+    def env_kwargs(self) -> dict[str, Any]:
+        kw: dict[str, Any] = {"profile": self.profile, "perception": self.perception}
+        if self.ignitions == "staged":
+            kw["ignition"] = IgnitionParams()  # the lessons light their own fires, nothing else does
+        return kw
+
+    def to_json(self) -> dict[str, str]:
+        return {"profile": self.profile, "perception": self.perception, "ignitions": self.ignitions,
+                "simulator": "sim_lite"}
 
 
-def training_world() -> dict[str, str]:
-    return {"profile": TRAINING_PROFILE, "perception": TRAINING_PERCEPTION, "ignitions": TRAINING_IGNITIONS,
-            "simulator": "sim_lite"}
+TRAINING_WORLD = TrainingWorld()
+TRAINING_PROFILE = TRAINING_WORLD.profile
 
 
-def make_env(city: City, **kwargs: Any) -> FireEnv:
-    """A `FireEnv` whose resets reuse the city's fire precomputation, in the training world unless told
-    otherwise (`profile`, `perception`, `ignition`)."""
-    kwargs.setdefault("profile", TRAINING_PROFILE)
-    kwargs.setdefault("perception", TRAINING_PERCEPTION)
-    kwargs.setdefault("ignition", IgnitionParams())  # staged fires only: the lessons light their own
+def make_env(city: City, *, world: TrainingWorld | None = None, **kwargs: Any) -> FireEnv:
+    """A `FireEnv` whose resets reuse the city's fire precomputation, in `world` (default: the training
+    world); explicit `profile`, `perception` or `ignition` keywords win."""
+    for key, value in (world or TRAINING_WORLD).env_kwargs().items():
+        kwargs.setdefault(key, value)
     return FireEnv(city, fire_config=kwargs.pop("fire_config", None), fire_factory=_fire_model, **kwargs)
 
 
@@ -310,6 +334,7 @@ class LessonMap:
     city: City
     placement: Placement
     variant: int = 0
+    world: TrainingWorld = TRAINING_WORLD
 
     def env(self) -> FireEnv:
         """An env of this city with the placement as its scenario (the env reads the scenario when built,
@@ -323,8 +348,8 @@ class LessonMap:
             civilians=tuple(int(ids[c]) for c in placement.civilians),
             fire_brigades=tuple(int(city.road_ids[r]) for r in placement.brigade_roads),
         )
-        return make_env(city, n_brigades=self.spec.n_brigades, fire_config=self.spec.fire_config(),
-                        steps=self.spec.steps)
+        return make_env(city, world=self.world, n_brigades=self.spec.n_brigades,
+                        fire_config=self.spec.fire_config(), steps=self.spec.steps)
 
 
 def training_city_options(blocks: tuple[int, int]) -> CityOptions:
@@ -713,8 +738,11 @@ def train_curriculum(
     on_episode: EpisodeCallback | None = None,
     on_lesson_start: Callable[[LessonSpec], None] | None = None,
     on_lesson_done: Callable[[CurriculumResult], None] | None = None,
+    world: TrainingWorld | None = None,
 ) -> CurriculumResult:
-    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4)."""
+    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4), in `world`
+    (default: the shipped tables' world, `TrainingWorld()`)."""
+    world = world or TRAINING_WORLD
     hyper = hyper or Hyperparameters()
     rule = rule or Convergence()
     table = table if table is not None else QTable.zeros()
@@ -729,7 +757,7 @@ def train_curriculum(
         table.provenance = {
             "made_by": "firebrigade train",
             "simulator": "sim_lite",
-            "world": training_world(),
+            "world": world.to_json(),
             "seed": int(seed),
             "lessons_requested": list(lessons),
             "lessons": [r.to_json() for r in results],
@@ -746,7 +774,7 @@ def train_curriculum(
         spec = lesson_spec(number)
         if on_lesson_start is not None:
             on_lesson_start(spec)
-        maps = build_lesson(spec, seed)
+        maps = [replace(m, world=world) for m in build_lesson(spec, seed)]
         eps = hyper.epsilon_start if (k == 0 and number == 1) else hyper.lesson_epsilon
         result = train_on_maps(table, maps, spec, hyper, rule, lesson_rng(seed, number, 1), epsilon=eps,
                                first_global_episode=next_episode, on_episode=on_episode)
@@ -774,7 +802,7 @@ def episodes_csv(records: Sequence[EpisodeRecord]) -> str:
 
 __all__ = [
     "CSV_COLUMNS", "LESSONS", "Convergence", "ConvergenceTracker", "CurriculumResult", "EpisodeRecord",
-    "Hyperparameters", "LessonMap", "LessonResult", "LessonSpec", "build_lesson", "build_lesson_map",
+    "Hyperparameters", "LessonMap", "TrainingWorld", "LessonResult", "LessonSpec", "build_lesson", "build_lesson_map",
     "converged_at", "episode_score", "episodes_csv", "lesson_spec", "parse_lessons", "play_episode",
     "policy_signature", "train_curriculum", "train_on_maps",
 ]
