@@ -131,3 +131,13 @@ def test_live_kernel_runs_one_per_seed_and_a_lost_run_is_played_again(monkeypatc
     recorded = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
     assert out["kernel"]["seeds"] == [3, 4]
     assert out["kernel"]["final"]["sqrt_b"] == [recorded.at(30)["sqrt_b"]] * 2
+
+
+def test_sim_lite_draws_floors_and_codes_per_seed_as_the_kernels_gis(maps_dir) -> None:
+    test = maps_dir / "test"
+    fixed = fd.sim_env(test, None, "fire-era", 10)
+    a, b, a2 = (fd.sim_env(test, None, "fire-era", 10, gis_seed=s).city for s in (0, 1, 0))
+    assert set(fixed.city.floors.tolist()) == {1}  # the GML's
+    assert np.array_equal(a.floors, a2.floors) and np.array_equal(a.code, a2.code)  # reproducible
+    assert not np.array_equal(a.floors, b.floors)
+    assert set(a.floors.tolist()) | set(b.floors.tolist()) == {1, 2, 3}  # gis.cfg: floors 1-3

@@ -60,6 +60,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
+    p.add_argument("--fixed-buildings", action="store_true",
+                   help="keep the GML's floors and building codes (default: draw them per seed as the kernel's "
+                        "GIS does when the map's gis.cfg asks for it)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
 
@@ -171,14 +174,15 @@ def run(args: argparse.Namespace) -> int:
     with fd.temp_workdir() as work:
         try:
             scenario = fd.kernel_scenario_file(map_dir, args.scenario, Path(work))
-            env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception)
+            sim_runs = []
+            for seed in range(args.seeds):
+                if not args.json and seed % 5 == 0:
+                    say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
+                env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
+                                 gis_seed=None if args.fixed_buildings else seed)
+                sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
-        sim_runs = []
-        for seed in range(args.seeds):
-            if not args.json and seed % 5 == 0:
-                say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
-            sim_runs.append(fd.sim_series(env, player, seed))
         if rcrs_home is not None:
             args.rcrs_home = rcrs_home
             kernel_runs = _live_runs(args, map_dir, scenario, player, say)
@@ -186,7 +190,8 @@ def run(args: argparse.Namespace) -> int:
 
     meta = {"map": map_dir.name, "scenario": args.scenario.name if args.scenario else "the launcher's default",
             "profile": args.profile, "player": f"qtable {args.qtable.name}" if args.qtable else args.strategy,
-            "perception": args.perception, "steps": args.steps}
+            "perception": args.perception, "steps": args.steps,
+            "buildings": "the GML's" if args.fixed_buildings else "drawn per seed as the kernel's GIS does"}
     report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds)
     text = json.dumps(report, sort_keys=True)
     if args.json_file is not None:

@@ -10,7 +10,8 @@ Per checkpoint step (25, 50, 100, 150, 200, 300) both worlds give the same figur
 sim_lite's K seeds give a range (10 % and 90 % quantiles) for each figure; each kernel run's value is then
 inside or outside it. sim_lite plays in the world profile's sim_lite form (its civilians, its random ignition
 rate, line-of-sight perception, the sample civilians' walk, the collapse simulator's earthquake), on the same
-map and scenario the kernel launcher would use, with the map's fire and perception config.
+map and scenario the kernel launcher would use, with the map's fire and perception config, and with floors
+and building codes drawn per seed as the kernel's GIS draws them per run.
 
 Kernel figures come from the run's game log (`tools.kernel.gamelog.records`): fieryness from the updates,
 each brigade's WATER_QUANTITY from the updates, AKExtinguish from the logged commands.
@@ -39,6 +40,7 @@ log = logging.getLogger(__name__)
 CHECKPOINTS = (25, 50, 100, 150, 200, 300)
 METRICS = ("sqrt_b", "burnt_out", "on_fire", "extinguish", "water")
 LOW_Q, HIGH_Q = 0.10, 0.90
+GIS_NAMESPACE = 9012  # seeds the GIS draw of a sim_lite episode apart from the episode's own seed
 
 
 class FidelityError(Exception):
@@ -99,8 +101,11 @@ def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> S
     return Series.of(rows)
 
 
-def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los"):
-    """The sim_lite env of a fidelity run (see the module docstring)."""
+def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los",
+            gis_seed: int | None = None):
+    """The sim_lite env of a fidelity run (see the module docstring). With `gis_seed`, floors and building
+    codes are drawn as the kernel's GIS draws them when the map's gis.cfg asks for it (the test map and Sakae
+    do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own."""
     from sim_lite.env import FireEnv, read_map_config
     from sim_lite.fire import FireParams
     from sim_lite.gml import MapError, load_map
@@ -108,7 +113,8 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
     from sim_lite.world_profile import get_profile
 
     try:
-        city = load_map(map_dir, scenario_path)
+        gis = None if gis_seed is None else np.random.default_rng([GIS_NAMESPACE, gis_seed])
+        city = load_map(map_dir, scenario_path, gis_rng=gis)
         cfg = read_map_config(map_dir)
         params = FireParams.from_config(map_dir / "config") if (map_dir / "config").is_dir() else FireParams()
     except (MapError, ValueError) as exc:
