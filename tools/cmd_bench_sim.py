@@ -95,13 +95,14 @@ def _episode(env, strategy_name: str, steps: int, repeat: int) -> dict[str, floa
             env.sight.forget_positions()  # no credit for positions the warm-up run already saw from
         fire_step = _Timed(env.fire.step)
         env.fire.step = fire_step
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         res = run_episode(env, strategy, seed=r)
         total = time.perf_counter() - t
+        cpu = time.process_time() - cpu  # this process's CPU time: steadier than wall time on a loaded machine
         del env.fire.step  # back to the class method
         if res.steps != steps:
             raise RuntimeError(f"episode ran {res.steps} steps, expected {steps}")
-        parts = {"total_s": total, "fire_s": fire_step.seconds, "decision_s": choose.seconds,
+        parts = {"total_s": total, "cpu_s": cpu, "fire_s": fire_step.seconds, "decision_s": choose.seconds,
                  "env_s": total - fire_step.seconds - choose.seconds, "choose_calls": choose.calls,
                  "extinguish_accepted": res.extinguish_accepted}
         if r and (best is None or total < best["total_s"]):
@@ -208,6 +209,7 @@ def run(args: argparse.Namespace) -> int:
         "test_episode_los_target_s": TARGET_TEST_EPISODE_LOS_S,
         "test_episode_los_ok": out["test_episode_2_brigades_los"]["total_s"] <= TARGET_TEST_EPISODE_LOS_S,
         "test_episode_los_vs_omniscient": out["test_episode_2_brigades_los"]["total_s"] / ep["total_s"],
+        "test_episode_los_cpu_vs_omniscient": out["test_episode_2_brigades_los"]["cpu_s"] / ep["cpu_s"],
     }
     if args.json:
         print(json.dumps(out, sort_keys=True))
@@ -232,6 +234,7 @@ def run(args: argparse.Namespace) -> int:
         e = out[key]
         print(title)
         row("whole episode", e["total_s"])
+        print(f"    {'CPU time of this process':<42} {e['cpu_s']:8.4f} s")
         for part in ("fire", "env", "decision"):
             share = e[f"{part}_s"] / e["total_s"]
             print(f"    {part + ' part':<42} {e[part + '_s']:8.4f} s  ({share:5.1%})")
@@ -243,7 +246,8 @@ def run(args: argparse.Namespace) -> int:
           f"{ok[t['test_episode_ok']]}; {t['test_episode_speedup_vs_kernel']:.0f}× the real kernel (375 s)")
     print(f"target: test-map 2-brigade episode with perception {t['test_episode_los_s']:.4f} s ≤ "
           f"{TARGET_TEST_EPISODE_LOS_S} s {ok[t['test_episode_los_ok']]}; "
-          f"{t['test_episode_los_vs_omniscient']:.2f}× the omniscient episode")
+          f"{t['test_episode_los_vs_omniscient']:.2f}× the omniscient episode "
+          f"(CPU time {t['test_episode_los_cpu_vs_omniscient']:.2f}×)")
     return 0
 
 

@@ -58,3 +58,4 @@ def test_bench_sim_json(maps_dir, capsys) -> None:
     los = out["test_episode_2_brigades_los"]  # the same episode with line-of-sight perception, beside it
     assert los["total_s"] >= los["fire_s"] > 0
     assert t["test_episode_los_vs_omniscient"] == pytest.approx(los["total_s"] / ep["total_s"])
+    assert t["test_episode_los_cpu_vs_omniscient"] == pytest.approx(los["cpu_s"] / ep["cpu_s"]) and los["cpu_s"] > 0
