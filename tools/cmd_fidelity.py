@@ -68,14 +68,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _map_dir(arg: str, rcrs_home: Path | None) -> Path:
+    from sim_lite.gml import MapError, resolve_map_files
     from tools.evaluation import default_maps_dir
 
     path = Path(arg).expanduser()
     if path.is_dir():
         return path.resolve()
     for base in ([rcrs_home / "maps"] if rcrs_home else []) + [default_maps_dir()]:
-        if (base / arg / "map" / "map.gml").is_file():
-            return (base / arg).resolve()
+        try:
+            resolve_map_files(base / arg)
+        except MapError:
+            continue
+        return (base / arg).resolve()
     raise UsageError(f"--map {arg}: no such map directory or map name")
 
 

@@ -131,14 +131,15 @@ def kernel_scenario_file(map_dir: Path, scenario: Path | None, workdir: Path) ->
     (the shipped fire scenario), written to `workdir` so sim_lite reads the very same one."""
     if scenario is not None:
         return scenario
+    from sim_lite.gml import MapError, resolve_map_files
     from tools.kernel.errors import KernelError
     from tools.kernel.gmlmap import read_map_areas
     from tools.kernel.scenario import write_scenario
     from tools.kernel.scenarios import default_scenario
 
     try:
-        scen, origin = default_scenario(map_dir.name, read_map_areas(map_dir / "map" / "map.gml"))
-    except KernelError as exc:
+        scen, origin = default_scenario(map_dir.name, read_map_areas(resolve_map_files(map_dir)[0]))
+    except (KernelError, MapError) as exc:
         raise FidelityError(str(exc)) from None
     path = workdir / "scenario.xml"
     write_scenario(scen, path, comment=f"firebrigade fidelity: {origin}")
