@@ -56,6 +56,10 @@ def test_train_cli_writes_table_csv_and_json(tmp_path, capsys):
     # The defaults are the shipped table's recipe (the paper's rates with γ 0.99) ...
     assert prov["hyperparameters"] == training.RECIPE.to_json()
     assert prov["hyperparameters"]["alpha"] == 0.7 and prov["hyperparameters"]["gamma"] == 0.99
+    # The world it was trained in, so a table played elsewhere can say so.
+    assert prov["world"] == {"profile": "paper", "perception": "omniscient", "ignitions": "staged",
+                             "simulator": "sim_lite"}
+    assert table.world_profile == "paper"
 
 
 def test_paper_defaults_give_the_papers_rates_and_a_flag_still_wins(tmp_path, capsys):
