@@ -16,7 +16,7 @@ from pathlib import Path
 
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
-from tools import evaluation
+from tools import evaluation, executor
 from tools.cli import UsageError, load_qtable
 from tools.progress import StatusLine
 
@@ -49,6 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
                         "see `firebrigade evaluate --live --help` for its options")
+    executor.add_executor_arguments(p, what="cases")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,38 +80,25 @@ def run(args: argparse.Namespace) -> int:
         names.remove(evaluation.QTABLE)
 
     total = len(scenarios) * args.seeds
-    done = [0]
     status = StatusLine(not args.quiet)
-
-    def on_case(case: evaluation.Case, outcomes: list) -> None:
-        done[0] += 1
-        best = max(outcomes, key=lambda o: o.score)
-        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: best {best.strategy} "
-                    f"{best.score:.3f}", force=done[0] == total)
-
+    progress = executor.TaskProgress("evaluate", total, status)
     pictures: list[Path] = []
-
-    def on_end(case: evaluation.Case, strategy: str, env) -> None:
-        if args.png_dir is None or case.index != args.first_seed:
-            return
-        from sim_lite.render import render_city
-
-        path = args.png_dir / f"{case.scenario}-{strategy}.png"
-        render_city(case.city, env.last_view, path,
-                    title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
-        pictures.append(path)
-
+    pool = None
     try:
+        pool = executor.executor_from(args, progress)
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
                                  extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
-                                 on_case=on_case, on_end=on_end)
-    except (MapError, FileNotFoundError, ValueError) as exc:
+                                 png_dir=args.png_dir, executor=pool)
+    except (MapError, FileNotFoundError, ValueError, executor.ExecutorError, executor.TaskError) as exc:
         raise UsageError(str(exc)) from None
     finally:
-        status.end()
+        if pool is not None:
+            pool.close()
+        progress.end()
     if args.png_dir is not None:
         from tools import plots
 
+        pictures += [args.png_dir / f"{sc}-{st}.png" for sc in scenarios for st in names]
         for sc in scenarios:
             rows = [(st, *_ci(ev.summary(sc, st))) for st in names]
             pictures.append(plots.score_bars(args.png_dir / f"{sc}-scores.png", sc, rows))

@@ -11,16 +11,21 @@ import tempfile
 from pathlib import Path
 
 from agent.atomic import atomic_write
+from tools import executor
 from tools import live_eval as le
 from tools.cli import UsageError, brigade_count
 from tools.finetune import Progress
+from tools.kernel.checkout import NodeHomes
+from tools.kernel.errors import KernelError
 
 HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rcrs-home", type=Path, default=os.environ.get("RCRS_HOME"),
-                   help="a built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME")
+    p.add_argument("--rcrs-home", action="append", metavar="[NODE=]PATH",
+                   help="a built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME. With --ray, "
+                        "NODE=PATH names the checkout of one node (host name or IP; repeatable), PATH alone "
+                        "that of every node; a node with neither uses its own $RCRS_HOME")
     p.add_argument("--map", action="append", dest="maps", metavar="NAME|DIR",
                    help="a map to evaluate on (repeatable; default: test)")
     p.add_argument("--scenario", action="append", dest="scenarios", metavar="FILE",
@@ -46,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--netns", action="store_true",
                    help="run kernels and brigades in a loopback-only network namespace (Linux)")
     p.add_argument("--stall-timeout", type=float, default=60.0, help="seconds of kernel silence = failed run")
+    executor.add_executor_arguments(p, what="kernel runs (each its own kernel; use with --netns)")
 
 
 def _terminate_as_interrupt(signum, frame) -> None:  # noqa: ARG001
@@ -53,11 +59,18 @@ def _terminate_as_interrupt(signum, frame) -> None:  # noqa: ARG001
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.rcrs_home is None:
-        raise UsageError("--rcrs-home (or $RCRS_HOME) must name a built rcrs-server checkout")
-    rcrs_home = Path(args.rcrs_home).resolve()
-    if not rcrs_home.is_dir():
-        raise UsageError(f"--rcrs-home {rcrs_home}: no such directory")
+    homes = NodeHomes.parse(args.rcrs_home, os.environ.get("RCRS_HOME"))
+    if args.ray is None:
+        if homes.default is None:
+            raise UsageError("--rcrs-home (or $RCRS_HOME) must name a built rcrs-server checkout")
+        rcrs_home = Path(homes.default).resolve()
+        if not rcrs_home.is_dir():
+            raise UsageError(f"--rcrs-home {rcrs_home}: no such directory")
+    else:
+        rcrs_home = Path(homes.default or ".")  # each node finds its own (NodeHomes), checked below
+    if (args.workers > 1 or args.ray is not None) and not args.netns:
+        raise UsageError("runs at once need --netns: each kernel in its own loopback-only namespace, "
+                         "so their ports never collide")
     if args.seeds <= 0:
         raise UsageError(f"--seeds must be positive, got {args.seeds}")
     if args.resume and args.runs is None:
@@ -83,12 +96,26 @@ def run(args: argparse.Namespace) -> int:
                        stall_timeout=args.stall_timeout, netns=args.netns)
     seeds = list(range(1, args.seeds + 1))
     total = len(cases) * len(contenders) * len(seeds)
+    try:
+        pool = executor.executor_from(args, cpus_per_task=1.0)
+    except executor.ExecutorError as exc:
+        raise UsageError(str(exc)) from None
+    if isinstance(pool, executor.RayExecutor):
+        play.homes = homes
+        missing = [f"node {node}: {result.reason.split(': ', 1)[-1]}"
+                   for node, result in pool.on_every_node(check_node, homes)
+                   if isinstance(result, executor.TaskFailed)]
+        if missing:
+            pool.close()
+            for line in missing:
+                print(f"firebrigade evaluate-live: {line}", file=sys.stderr)
+            return 2
     print(f"evaluate-live: {len(cases)} scenario(s) × {len(contenders)} contender(s) × {len(seeds)} seed(s) "
           f"= {total} kernel runs; kernel logs in {run_root}", file=sys.stderr)
     previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         runs = le.run_live_evaluation(cases, contenders, seeds, play, runs_file=args.runs, resume=args.resume,
-                                      progress=Progress(total))
+                                      progress=Progress(total), executor=pool)
     except le.LiveEvalError as exc:
         print(f"firebrigade evaluate-live: {exc}", file=sys.stderr)
         return 1
@@ -97,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"firebrigade evaluate-live: interrupted{kept}", file=sys.stderr)
         return 130
     finally:
+        pool.close()
         signal.signal(signal.SIGTERM, previous)
 
     summary = le.summarise(runs, cases, contenders)
@@ -110,6 +138,14 @@ def run(args: argparse.Namespace) -> int:
     if args.json_file is not None:
         atomic_write(args.json_file, json.dumps(summary, indent=1) + "\n")
     return 0
+
+
+def check_node(homes: NodeHomes) -> str:
+    """Run on every node of a Ray cluster before any kernel: its checkout, or a KernelError naming the fault."""
+    try:
+        return homes.check_here()
+    except KernelError as exc:
+        raise le.LiveEvalError(str(exc)) from None
 
 
 def register(cli) -> None:

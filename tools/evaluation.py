@@ -368,6 +368,34 @@ class Evaluation:
         return "\n".join(lines)
 
 
+def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategies: Sequence[str],
+                  table: QTable | None, png_dir: Path | None = None) -> list[Outcome]:
+    """Case `index` of a family, rebuilt from (family, index) and played by every strategy: the unit of work
+    of an evaluation (a worker rebuilds the case rather than receive its city). With `png_dir`, the end of
+    each episode is drawn into ``png_dir/<scenario>-<strategy>.png``."""
+    case = make_cases(family, 1, n_brigades, index)[0]
+    on_end = None
+    if png_dir is not None:
+        from sim_lite.render import render_city
+
+        def on_end(case: Case, strategy: str, env: FireEnv) -> None:
+            render_city(case.city, env.last_view, png_dir / f"{case.scenario}-{strategy}.png",
+                        title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
+
+    return run_case(case, strategies, table, on_end)
+
+
+def prepare(families: Sequence[ScenarioFamily]) -> None:
+    """Build what cases share — the paper city, the real maps — once here: a bad map fails now with its own
+    error, and forked workers inherit it instead of each rebuilding it."""
+    for family in families:
+        if family.kind == "paper":
+            paper_city()
+        elif family.kind == "map":
+            _load(family.map_dir)
+            read_map_config(family.map_dir)
+
+
 def evaluate(
     table: QTable | None,
     scenarios: Sequence[str],
@@ -378,19 +406,27 @@ def evaluate(
     extra_maps: Sequence[Path] = (),
     n_brigades: int = 2,
     first_seed: int = 0,
-    on_case: Callable[[Case, list[Outcome]], None] | None = None,
-    on_end: Callable[[Case, str, FireEnv], None] | None = None,
+    on_case: Callable[[list[Outcome]], None] | None = None,
+    png_dir: Path | None = None,
+    executor: Any = None,
 ) -> Evaluation:
+    """Every strategy on every case, on `executor` (`tools.executor`; default serial). `on_case` sees each
+    case's outcomes as it finishes; pictures of the first seed's episodes go to `png_dir`."""
+    from tools.executor import SerialExecutor, Task, results_or_raise
+
     families = scenario_families(maps_dir, extra_maps)
     unknown = [s for s in scenarios if s not in families]
     if unknown:
         raise ValueError(f"unknown scenario {unknown[0]!r}; known: {', '.join(families)}")
     names = list(strategies) if strategies is not None else ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
-    outcomes: list[Outcome] = []
-    for sc in scenarios:
-        for case in make_cases(families[sc], seeds, n_brigades, first_seed):
-            got = run_case(case, names, table, on_end)
-            outcomes.extend(got)
-            if on_case is not None:
-                on_case(case, got)
-    return Evaluation(outcomes, list(scenarios), names)
+    prepare([families[sc] for sc in scenarios])
+    tasks = [Task(f"{sc} case {k}", evaluate_case,
+                  (families[sc], k, n_brigades, names, table, png_dir if k == first_seed else None))
+             for sc in scenarios for k in range(first_seed, first_seed + seeds)]
+
+    def done(_i: int, _task: Task, result: Any) -> None:
+        if on_case is not None and isinstance(result, list):
+            on_case(result)
+
+    results = results_or_raise((executor or SerialExecutor()).run(tasks, done, stop_on_failure=True))
+    return Evaluation([o for got in results for o in got], list(scenarios), names)

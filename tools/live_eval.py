@@ -147,6 +147,34 @@ def _append_run(path: Path, run: LiveRun) -> None:
         os.fsync(fh.fileno())
 
 
+def play_run(play: PlayRun, sc: LiveScenario, c: Contender, seed: int, tables: dict[str, QTable],
+             fresh_netns: bool = False, clock: Callable[[], float] = time.monotonic) -> LiveRun:
+    """One run of contender `c` on `sc` with `seed`, retried once: the unit of work of a live evaluation,
+    wherever it runs. With `fresh_netns` (a worker of a parallel run) this process first enters a new
+    loopback-only network namespace of its own, so the kernels of runs going on at once never share ports."""
+    if fresh_netns:
+        from tools.kernel.netns import enter_loopback_namespace
+
+        enter_loopback_namespace(fresh=True)
+    errors = []
+    t0 = clock()
+    for attempt in (1, 2):
+        policy = c.policy(np.random.default_rng(seed), tables)
+        try:
+            outcome = play(sc, policy, int(seed), attempt)
+            break
+        except EpisodeFailed as exc:
+            errors.append(str(exc))
+            log.warning("%s/%s/seed %s attempt %d failed: %s", sc.name, c.name, seed, attempt, exc)
+    else:
+        raise LiveEvalError(f"{sc.name}/{c.name}/seed {seed} failed twice: {'; '.join(errors)} "
+                            "(finished runs are kept; rerun with --resume)")
+    return LiveRun(scenario=sc.name, strategy=c.name, seed=int(seed), score=outcome.score,
+                   building_term=outcome.building_term, civilian_term=outcome.civilian_term,
+                   steps=outcome.steps, extinguish_commands=outcome.extinguish_commands,
+                   brigades=outcome.brigades, wall_s=clock() - t0)
+
+
 def run_live_evaluation(
     scenarios: Sequence[LiveScenario],
     contenders: Sequence[Contender],
@@ -156,9 +184,16 @@ def run_live_evaluation(
     runs_file: Path | None = None,
     resume: bool = False,
     progress: Progress | None = None,
-    clock: Callable[[], float] = time.monotonic,
+    executor: Any = None,
 ) -> list[LiveRun]:
-    """Every (scenario, seed, contender) once — seed-major, so a partial result covers all contenders."""
+    """Every (scenario, seed, contender) once — seed-major, so a partial result covers all contenders — on
+    `executor` (`tools.executor`; default serial). Each finished run is appended to `runs_file` as it ends,
+    in whatever order runs end; the result is in plan order. A run that fails twice (or whose worker dies)
+    stops the evaluation after the runs in flight: `LiveEvalError`, the finished runs kept for ``--resume``."""
+    from tools.executor import SerialExecutor, Task, TaskFailed, failures, unfinished
+
+    executor = executor or SerialExecutor()
+    parallel = executor.name != "serial"
     tables = load_tables(contenders)
     done: dict[tuple[str, str, int], LiveRun] = {}
     if runs_file is not None:
@@ -170,42 +205,45 @@ def run_live_evaluation(
         elif runs_file.exists() and runs_file.stat().st_size:
             raise LiveEvalError(f"{runs_file} exists; pass --resume to continue it or choose another file")
     plan = [(sc, seed, c) for sc in scenarios for seed in seeds for c in contenders]
-    total = len(plan)
-    runs: list[LiveRun] = []
-    for k, (sc, seed, c) in enumerate(plan, 1):
-        key = (sc.name, c.name, int(seed))
-        if key in done:
-            runs.append(done[key])
-            continue
-        errors = []
-        outcome = None
-        t0 = clock()
-        for attempt in (1, 2):
-            policy = c.policy(np.random.default_rng(seed), tables)
-            try:
-                outcome = play(sc, policy, int(seed), attempt)
-                break
-            except EpisodeFailed as exc:
-                errors.append(str(exc))
-                if progress is not None:
-                    progress.note(f"run {k}/{total} {sc.name}/{c.name}/seed {seed} attempt {attempt} failed: {exc}")
-        if outcome is None:
-            raise LiveEvalError(f"{sc.name}/{c.name}/seed {seed} failed twice: {'; '.join(errors)} "
-                                "(finished runs are kept; rerun with --resume)")
-        run = LiveRun(scenario=sc.name, strategy=c.name, seed=int(seed), score=outcome.score,
-                      building_term=outcome.building_term, civilian_term=outcome.civilian_term,
-                      steps=outcome.steps, extinguish_commands=outcome.extinguish_commands,
-                      brigades=outcome.brigades, wall_s=clock() - t0)
+    todo = [(sc, seed, c) for sc, seed, c in plan if (sc.name, c.name, int(seed)) not in done]
+    tasks = [Task(f"{sc.name}/{c.name}/seed {seed}", play_run,
+                  (play, sc, c, int(seed), {k: v for k, v in tables.items() if k == c.qtable},
+                   parallel and bool(getattr(play, "netns", False))),
+                  isolate=parallel)
+             for sc, seed, c in todo]
+    total, walls = len(plan), []
+
+    def finished(_i: int, _task: Task, run: Any) -> None:
+        if isinstance(run, TaskFailed):
+            if progress is not None:
+                progress.note(f"run {_task.key} failed: {run.reason}")
+            return
         if runs_file is not None:
             _append_run(runs_file, run)
-        runs.append(run)
+        done[run.key] = run
+        walls.append(run.wall_s)
         if progress is not None:
-            remaining = total - k
-            eta = progress.eta([r.wall_s for r in runs if r.key not in done], remaining)  # resumed runs took no time
-            progress.note(f"run {k:>3}/{total} {progress.bar(k)} {sc.name:<16} {c.name:<22} seed {seed:<3} "
-                          f"score {run.score:7.3f} (buildings {run.building_term:.3f})  {run.wall_s:5.1f} s  "
-                          f"ETA {eta}")
-    return runs
+            k = len(done)
+            eta = progress.eta([w / executor.workers for w in walls], total - k)  # resumed runs took no time
+            progress.note(f"run {k:>3}/{total} {progress.bar(k)} {run.scenario:<16} {run.strategy:<22} "
+                          f"seed {run.seed:<3} score {run.score:7.3f} (buildings {run.building_term:.3f})  "
+                          f"{run.wall_s:5.1f} s  ETA {eta}")
+
+    results = executor.run(tasks, finished, stop_on_failure=True)
+    failed = failures(results)
+    if failed:
+        first = next((f for f in failed if not f.lost), failed[0])
+        reason = first.reason.removeprefix("LiveEvalError: ")
+        if not reason.startswith(first.key):
+            reason = f"{first.key}: {reason}"
+        lost = sum(f.lost for f in failed)
+        more = f"; {len(failed)} runs failed" if len(failed) > 1 else ""
+        more += f" ({lost} lost with their worker)" if lost and len(failed) > 1 else ""
+        unrun = unfinished(results) - len(failed)
+        left = f"; {unrun} runs not started" if unrun else ""
+        kept = "; finished runs are kept, rerun with --resume" if "--resume" not in reason else ""
+        raise LiveEvalError(f"{reason}{more}{left}{kept}") from first.exception
+    return [done[(sc.name, c.name, int(seed))] for sc, seed, c in plan]
 
 
 def summarise(runs: Sequence[LiveRun], scenarios: Sequence[LiveScenario] | None = None,
@@ -300,13 +338,14 @@ class LivePlay:
     launch: Callable[..., object] | None = None
     run_brigades: Callable[..., object] | None = None
     failures: tuple[type[BaseException], ...] = ()  # extra exceptions that mean "this run failed"
+    homes: Any = None  # tools.kernel.checkout.NodeHomes: on a cluster each node finds its own checkout
 
     def __call__(self, scenario: LiveScenario, policy: Any, seed: int, attempt: int) -> EpisodeOutcome:
         from tools.finetune import LiveEpisode
 
         name = getattr(policy, "name", "policy")
         episode = LiveEpisode(
-            rcrs_home=self.rcrs_home, map=scenario.map,
+            rcrs_home=self.homes.here() if self.homes is not None else self.rcrs_home, map=scenario.map,
             run_root=self.run_root / scenario.name / f"{name}-seed{seed}",
             scenario=Path(scenario.scenario) if scenario.scenario else None, brigades=self.brigades,
             think_time_ms=self.think_time_ms, timesteps=self.timesteps, stall_timeout=self.stall_timeout,

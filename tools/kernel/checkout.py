@@ -126,3 +126,67 @@ def resolve_map(map_arg: str | os.PathLike[str], checkout: Checkout | None) -> M
         raise MapFilesError(f"map {path} lacks {', '.join(missing)} (expected the layout of rcrs-server's "
                             "maps/<name>: map/map.gml and config/*.cfg)")
     return source
+
+
+@dataclass(frozen=True)
+class NodeHomes:
+    """Where the rcrs-server checkout is on each machine of a parallel run (``--rcrs-home [NODE=]PATH``).
+
+    A node uses the path given for its host name or IP address (``NODE=PATH``), else the plain ``PATH``
+    given for every node, else its own ``$RCRS_HOME`` (set where `ray start` runs on that node).
+    """
+
+    default: str | None = None
+    per_node: tuple[tuple[str, str], ...] = ()
+
+    @staticmethod
+    def parse(specs: list[str] | None, fallback: str | None = None) -> NodeHomes:
+        default, per_node = fallback, []
+        for spec in specs or []:
+            node, sep, path = spec.rpartition("=")
+            if sep and node:
+                per_node.append((node, path))
+            else:
+                default = spec
+        return NodeHomes(default, tuple(per_node))
+
+    def here(self, names: set[str] | None = None) -> Path:
+        """This node's checkout path (not yet checked); NotABuiltCheckoutError when none is named."""
+        names = names if names is not None else node_names()
+        for node, path in self.per_node:
+            if node in names:
+                return Path(path)
+        chosen = self.default or os.environ.get("RCRS_HOME")
+        if not chosen:
+            raise NotABuiltCheckoutError(
+                f"no rcrs-server checkout named for node {sorted(names)[0]}: pass --rcrs-home "
+                f"{sorted(names)[0]}=PATH, or --rcrs-home PATH for every node, or set RCRS_HOME there")
+        return Path(chosen)
+
+    def check_here(self) -> str:
+        """The node's built checkout (resolved path), checked with its Java; a KernelError names the fault."""
+        checkout = open_checkout(self.here())
+        find_java()
+        return str(checkout.home)
+
+
+NODE_ADDRESS_ENV = "FIREBRIGADE_NODE_ADDRESS"  # set by tools.executor in a Ray worker: the node's address
+
+
+def node_names() -> set[str]:
+    """What `NODE=` may name for this machine: its host names and addresses (Ray's node address too)."""
+    import socket
+
+    names = {socket.gethostname(), socket.getfqdn(), os.environ.get(NODE_ADDRESS_ENV, "")}
+    try:
+        names.add(socket.gethostbyname(socket.gethostname()))
+    except OSError:
+        pass
+    try:
+        import ray
+
+        if ray.is_initialized():
+            names.add(ray.util.get_node_ip_address())
+    except ImportError:
+        pass
+    return {n for n in names if n}

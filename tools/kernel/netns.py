@@ -35,13 +35,14 @@ def in_loopback_only_namespace() -> bool:
     return interfaces() == ["lo"] and _lo_is_up()
 
 
-def enter_loopback_namespace() -> None:
+def enter_loopback_namespace(fresh: bool = False) -> None:
     """Move the calling thread into a new network namespace with only `lo`, brought up.
 
-    A no-op when already in one. As root this needs only CLONE_NEWNET; otherwise a user namespace is
+    A no-op when already in one, unless `fresh` (a worker of a parallel run inside a namespace another
+    process shares: its kernel needs one of its own). As root this needs only CLONE_NEWNET; otherwise a user namespace is
     created too (which needs a single-threaded process and unprivileged user namespaces enabled).
     """
-    if in_loopback_only_namespace():
+    if in_loopback_only_namespace() and not fresh:
         return
     if not hasattr(os, "sched_getaffinity") or os.uname().sysname != "Linux":
         raise NetnsError("network namespaces need Linux; run without --netns (the kernel then binds all interfaces)")
