@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from tools import executor as ex
 from tools import experiments
 from tools.cli import UsageError, load_qtable
 from tools.cmd_train import add_learning_arguments, hyper_from
@@ -24,6 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_learning_arguments(p, epsilon_start_help="newbie's first ε", lesson_epsilon_help="expert's first ε")
+    ex.add_executor_arguments(p, what="the seeds of --seeds")
+
+
+def run_seed(seed: int, expert, hyper, rule, on_episode=None) -> experiments.ExperimentResult:  # noqa: ANN001
+    """One seed of the experiment: the unit of work (`on_episode` only when it runs in this process)."""
+    return experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule, on_episode=on_episode)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,20 +43,27 @@ def run(args: argparse.Namespace) -> int:
     rule = dataclasses.replace(experiments.EXPERIMENT_RULE, max_episodes=args.episodes)
 
     seeds = list(range(args.seed, args.seed + args.seeds))
-    results = []
     status = StatusLine(not args.quiet)
+    progress = ex.TaskProgress("experiment", len(seeds), status)
+    pool = None
     try:
+        pool = ex.executor_from(args, progress)
+        serial = pool.name == "serial"
+        tasks = []
         for seed in seeds:
-            def progress(level: str, who: str, rec, seed=seed) -> None:
+            def on_episode(level: str, who: str, rec, seed=seed) -> None:
                 status.show(f"seed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
                             f"score={rec.score:.3f}")
 
-            if expert is None:
-                status.show(f"seed {seed}: training the expert (lessons 1-5) ...", force=True)
-            results.append(experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule,
-                                                        on_episode=progress))
+            tasks.append(ex.Task(f"seed {seed}", run_seed,
+                                 (seed, expert, hyper, rule, on_episode if serial else None)))
+        results = ex.results_or_raise(pool.run(tasks, stop_on_failure=True))
+    except (ex.ExecutorError, ex.TaskError) as exc:
+        raise UsageError(str(exc)) from None
     finally:
-        status.end()
+        if pool is not None:
+            pool.close()
+        progress.end()
     result = results[0]
     summaries = experiments.summarise(results) if len(results) > 1 else []
     pngs = []

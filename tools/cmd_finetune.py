@@ -50,6 +50,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="run kernel and brigades in a loopback-only network namespace (Linux; the kernel "
                         "otherwise listens on every interface)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
+    g = p.add_argument_group("several kernels at once (tools/finetune_parallel.py)")
+    g.add_argument("--kernels", type=int, default=1, metavar="N",
+                   help="play rounds of N episodes at once against one table, their updates applied in "
+                        "episode order (reproducible from --seed); needs --netns. Default 1: sequential")
+    g.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="with --kernels: play them on Ray (a local instance, or the cluster at ADDRESS)")
 
 
 def _epsilon(text: str) -> float | None:
@@ -113,9 +119,28 @@ def run(args: argparse.Namespace) -> int:
     request = ft.FinetuneRequest(out=out, episodes=args.episodes, settings=settings, csv_path=args.csv,
                                  resume=args.resume, epsilon=None if args.resume else epsilon)
     progress = ft.Progress(args.episodes)
+    if args.kernels < 1:
+        raise UsageError(f"--kernels must be ≥ 1, got {args.kernels}")
+    if args.kernels > 1 and not args.netns:
+        raise UsageError("--kernels N needs --netns: each kernel in its own loopback-only namespace")
+    pool = None
+    if args.kernels > 1:
+        from tools import executor as ex
+
+        try:
+            pool = (ex.RayExecutor(args.ray or None, args.kernels) if args.ray is not None
+                    else ex.ProcessPool(args.kernels))
+        except ex.ExecutorError as exc:
+            raise UsageError(str(exc)) from None
     previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
-        result = ft.run_finetune(request, play, progress=progress)
+        if pool is None:
+            result = ft.run_finetune(request, play, progress=progress)
+        else:
+            from tools.finetune_parallel import run_finetune_parallel
+
+            result = run_finetune_parallel(request, play, pool, kernels=args.kernels, progress=progress,
+                                           isolate=pool.name == "ray")
     except ft.FinetuneError as exc:
         raise UsageError(str(exc)) from None
     except ft.FinetuneStopped as exc:
@@ -127,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
               "continue with --resume", file=sys.stderr)
         return 130
     finally:
+        if pool is not None:
+            pool.close()
         signal.signal(signal.SIGTERM, previous)
 
     rows = result.state.rows

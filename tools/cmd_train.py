@@ -90,6 +90,9 @@ def rule_from(args: argparse.Namespace) -> training.Convergence:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lessons", default="1-6", help="lessons to train, e.g. 1-6, 1-5, 6 or 1,3,5 (default 1-6)")
     p.add_argument("--seed", type=int, default=0, help="training seed: maps, placements, exploration (default 0)")
+    p.add_argument("--seeds", metavar="A-B",
+                   help="train one table per seed of A-B (or A,B,C) instead, written as OUT-seedN (and "
+                        "CSV-seedN), and print a summary over seeds; see --workers and --ray")
     p.add_argument("--init", type=Path, help="start from this Q-table instead of a zero table")
     p.add_argument("--out", type=Path, default=Path(DEFAULT_OUT),
                    help=f"Q-table to write (default ./{DEFAULT_OUT})")
@@ -101,6 +104,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="record a small re-evaluation (scenarios, seeds, results) in the table's provenance, "
                         "which tests replay to prove the table still plays the same")
     add_training_flags(p)
+    from tools.executor import add_executor_arguments
+
+    add_executor_arguments(p, what="the seeds of --seeds")
 
 
 class Progress:
@@ -181,6 +187,10 @@ def run(args: argparse.Namespace) -> int:
     lessons = lessons_from(args)
     hyper, rule = hyper_from(args), rule_from(args)
     table = load_qtable(args.init) if args.init is not None else None
+    if args.seeds is not None:
+        from tools import sweep
+
+        return sweep.run_sweep(args, lessons, hyper, rule, table)
     progress = Progress(not args.quiet, rule.max_episodes)
     sink = CsvSink(args.csv)
 

@@ -130,3 +130,44 @@ def test_paired_differences_remove_the_shared_seed_noise(tmp_path, table):
     assert pair["building_term"]["mean"] == pytest.approx(-1 / 3)
     md = le.markdown(summary)
     assert "| test | adf | -1.000 [-1.000, -1.000] | -0.333 [-0.333, -0.333] | 3 |" in md
+
+
+class KillsItsWorker(ScriptedPlay):
+    """Plays like ScriptedPlay, but the worker running (adf, seed 2) dies on the spot the first time (a
+    marker file remembers it across processes)."""
+
+    def __init__(self, marker) -> None:
+        super().__init__()
+        self.marker = marker
+
+    def __call__(self, scenario, policy, seed, attempt) -> EpisodeOutcome:
+        import os
+        import signal
+
+        if getattr(policy, "name", "") == "adf" and seed == 2 and not self.marker.exists():
+            self.marker.write_text("killed")
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().__call__(scenario, policy, seed, attempt)
+
+
+def test_a_killed_worker_loses_only_its_run_and_resume_finishes_the_set(tmp_path, table):
+    from tools.executor import ProcessPool
+
+    scenarios = [le.LiveScenario("test", "test")]
+    contenders = le.parse_contenders([f"finetuned={table}"], "adf,random")
+    serial = le.run_live_evaluation(scenarios, contenders, [1, 2, 3], ScriptedPlay())
+    runs_file = tmp_path / "runs.jsonl"
+    pool = ProcessPool(2)
+    try:
+        with pytest.raises(le.LiveEvalError, match=r"test/adf/seed 2: worker \d+ \(pid \d+\) died .*--resume"):
+            le.run_live_evaluation(scenarios, contenders, [1, 2, 3], KillsItsWorker(tmp_path / "marker"),
+                                   runs_file=runs_file, executor=pool)
+        recorded = le.read_runs(runs_file)
+        assert sorted(r.key for r in recorded) == sorted(r.key for r in serial if r.key != ("test", "adf", 2))
+        play = KillsItsWorker(tmp_path / "marker")
+        resumed = le.run_live_evaluation(scenarios, contenders, [1, 2, 3], play, runs_file=runs_file,
+                                         resume=True, executor=pool)
+    finally:
+        pool.close()
+    assert [(r.key, r.score) for r in resumed] == [(r.key, r.score) for r in serial]  # plan order, same runs
+    assert len(le.read_runs(runs_file)) == len(serial)
