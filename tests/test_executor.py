@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tools import cli, evaluation
@@ -201,3 +202,21 @@ def test_node_homes_name_one_checkout_per_node(tmp_path, monkeypatch):
 def test_parallel_live_runs_need_a_namespace_each(capsys):
     assert cli.main(["evaluate", "--live", "--rcrs-home", ".", "--workers", "2"]) == 2
     assert "--netns" in capsys.readouterr().err
+
+
+def test_train_seeds_sweep_on_two_workers_writes_each_seeds_own_table(tmp_path, capsys):
+    from agent.decision.qtable import QTable
+
+    common = ["train", "--lessons", "1", "--max-episodes", "6", "--quiet"]
+    assert cli.main([*common, "--seeds", "3-4", "--workers", "2", "--out", str(tmp_path / "q.npz"),
+                     "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert [r["seed"] for r in report["seeds"]] == [3, 4]
+    assert report["summary"]["lessons"][0]["lesson"] == 1
+    assert cli.main([*common, "--seed", "4", "--out", str(tmp_path / "alone.npz")]) == 0
+    swept, alone = QTable.load(tmp_path / "q-seed4.npz"), QTable.load(tmp_path / "alone.npz")
+    np.testing.assert_array_equal(swept.values, alone.values)
+    np.testing.assert_array_equal(swept.visits, alone.visits)
+    assert not np.array_equal(QTable.load(tmp_path / "q-seed3.npz").values, swept.values)
+    assert cli.main([*common, "--seeds", "4-2"]) == 2
+    assert "--seeds" in capsys.readouterr().err

@@ -168,3 +168,30 @@ def compare_tables(a: QTable, b: QTable) -> dict:
     return {"entries_differing": int(diff.sum()), "states_differing": int(diff.any(axis=1).sum()),
             "greedy_action_differs": int((a.greedy_actions() != b.greedy_actions()).sum()),
             "max_abs_difference": float(np.abs(a.values - b.values).max())}
+
+
+@dataclass
+class SimLiteEpisode:
+    """`PlayEpisode` in sim_lite instead of a kernel: episode e plays evaluation case e of `scenario` (by
+    default the real test map under its own config). An offline stand-in to measure what rounds of N
+    episodes change in the table (`bench parallel --finetune`), without Java."""
+
+    scenario: str = "test-3fires"
+
+    def __call__(self, *, episode: int, attempt: int, learner: Sarsa) -> ft.EpisodeOutcome:
+        from agent.decision.policy import QPolicy
+        from sim_lite.env import run_episode
+        from tools import evaluation
+        from tools.training import make_env
+
+        case = evaluation.make_cases(evaluation.scenario_families()[self.scenario], 1, 2, episode)[0]
+        case.city.scenario = case.placement
+        env = make_env(case.city, n_brigades=len(case.placement.fire_brigades), fire_config=case.fire_config,
+                       steps=case.steps)
+        policy = QPolicy(learner.q, learner=learner)
+        result = run_episode(env, policy, case.seed)
+        s = result.score
+        return ft.EpisodeOutcome(score=float(result.legacy), building_term=float(s["building_term"]),
+                                 civilian_term=float(s["civilian_term"]), steps=int(result.steps),
+                                 reward_sum=float(result.reward_sum), extinguish_commands=int(result.extinguish_accepted),
+                                 brigades=len(case.placement.fire_brigades))
