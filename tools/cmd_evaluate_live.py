@@ -17,6 +17,7 @@ from tools.cli import UsageError, brigade_count
 from tools.finetune import Progress
 from tools.kernel.checkout import NodeHomes
 from tools.kernel.errors import KernelError
+from tools.progress import StatusLine
 
 HELP = "evaluate Q-tables and fixed strategies on a fire-era rcrs-server kernel (seed Table 2)"
 
@@ -97,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(range(1, args.seeds + 1))
     total = len(cases) * len(contenders) * len(seeds)
     try:
-        pool = executor.executor_from(args, cpus_per_task=1.0)
+        status = executor.TaskProgress("evaluate-live", total, StatusLine(True))
+        pool = executor.executor_from(args, status, cpus_per_task=1.0)
     except executor.ExecutorError as exc:
         raise UsageError(str(exc)) from None
     if isinstance(pool, executor.RayExecutor):
@@ -125,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         return 130
     finally:
         pool.close()
+        status.end()
         signal.signal(signal.SIGTERM, previous)
 
     summary = le.summarise(runs, cases, contenders)

@@ -453,6 +453,8 @@ class RayExecutor:
         self.address = address
         self._started = False
         if not ray.is_initialized():
+            # Ray's own start-up notices are not this command's output (errors still show).
+            logging.getLogger("ray").setLevel(logging.ERROR)
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                                       "configure_logging": False}
             if address is None:

@@ -212,6 +212,9 @@ def run_live_evaluation(
                   isolate=parallel)
              for sc, seed, c in todo]
     total, walls = len(plan), []
+    status = getattr(executor, "progress", None)
+    if status is not None:
+        status.skipped = total - len(todo)  # recorded by an earlier run: done, and no time spent now
 
     def finished(_i: int, _task: Task, run: Any) -> None:
         if isinstance(run, TaskFailed):
