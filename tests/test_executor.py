@@ -220,3 +220,22 @@ def test_train_seeds_sweep_on_two_workers_writes_each_seeds_own_table(tmp_path, 
     assert not np.array_equal(QTable.load(tmp_path / "q-seed3.npz").values, swept.values)
     assert cli.main([*common, "--seeds", "4-2"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_cases_done_by_an_earlier_run_are_not_played_again(serial):
+    from tools.cmd_evaluate import default_qtable
+
+    table = cli.load_qtable(default_qtable())
+    first = evaluate()
+    seen: list = []
+
+    def finished(ref: evaluation.CaseRef):
+        # Pretend an earlier run finished case 1 of every scenario.
+        if ref.index != 1:
+            return None
+        return [o for o in first.outcomes if o.scenario == ref.scenario][len(STRATEGIES):2 * len(STRATEGIES)]
+
+    again = evaluation.evaluate(table, SCENARIOS, seeds=SEEDS, strategies=STRATEGIES, finished=finished,
+                                on_case=lambda ref, outcomes: seen.append((ref.scenario, ref.index)))
+    assert fingerprint(again) == serial
+    assert sorted(seen) == sorted((sc, k) for sc in SCENARIOS for k in range(SEEDS) if k != 1)

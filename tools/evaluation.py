@@ -368,6 +368,15 @@ class Evaluation:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class CaseRef:
+    """Which case, without its city: what `evaluate`'s callbacks get (the case itself may live in a worker)."""
+
+    scenario: str
+    index: int  # seed index within the scenario
+    seed: int | None = None  # the episode seed, once the case has run
+
+
 def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategies: Sequence[str],
                   table: QTable | None, png_dir: Path | None = None) -> list[Outcome]:
     """Case `index` of a family, rebuilt from (family, index) and played by every strategy: the unit of work
@@ -406,12 +415,15 @@ def evaluate(
     extra_maps: Sequence[Path] = (),
     n_brigades: int = 2,
     first_seed: int = 0,
-    on_case: Callable[[list[Outcome]], None] | None = None,
+    on_case: Callable[[CaseRef, list[Outcome]], None] | None = None,
     png_dir: Path | None = None,
     executor: Any = None,
+    finished: Callable[[CaseRef], list[Outcome] | None] | None = None,
 ) -> Evaluation:
-    """Every strategy on every case, on `executor` (`tools.executor`; default serial). `on_case` sees each
-    case's outcomes as it finishes; pictures of the first seed's episodes go to `png_dir`."""
+    """Every strategy on every case, on `executor` (`tools.executor`; default serial), in case order.
+    `on_case` sees each case's outcomes as it finishes (in this process, in finishing order); `finished`
+    may return the outcomes of a case done by an earlier run, which is then not played again; pictures of
+    the first seed's episodes go to `png_dir`."""
     from tools.executor import SerialExecutor, Task, results_or_raise
 
     families = scenario_families(maps_dir, extra_maps)
@@ -420,13 +432,17 @@ def evaluate(
         raise ValueError(f"unknown scenario {unknown[0]!r}; known: {', '.join(families)}")
     names = list(strategies) if strategies is not None else ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
     prepare([families[sc] for sc in scenarios])
-    tasks = [Task(f"{sc} case {k}", evaluate_case,
-                  (families[sc], k, n_brigades, names, table, png_dir if k == first_seed else None))
-             for sc in scenarios for k in range(first_seed, first_seed + seeds)]
+    refs = [CaseRef(sc, k) for sc in scenarios for k in range(first_seed, first_seed + seeds)]
+    earlier = {ref: finished(ref) for ref in refs} if finished is not None else {}
+    todo = [ref for ref in refs if earlier.get(ref) is None]
+    tasks = [Task(f"{ref.scenario} case {ref.index}", evaluate_case,
+                  (families[ref.scenario], ref.index, n_brigades, names, table,
+                   png_dir if ref.index == first_seed else None)) for ref in todo]
 
-    def done(_i: int, _task: Task, result: Any) -> None:
-        if on_case is not None and isinstance(result, list):
-            on_case(result)
+    def done(i: int, _task: Task, result: Any) -> None:
+        if on_case is not None and isinstance(result, list) and result:
+            on_case(CaseRef(todo[i].scenario, todo[i].index, result[0].seed), result)
 
     results = results_or_raise((executor or SerialExecutor()).run(tasks, done, stop_on_failure=True))
-    return Evaluation([o for got in results for o in got], list(scenarios), names)
+    played = dict(zip(todo, results, strict=True))
+    return Evaluation([o for ref in refs for o in (earlier.get(ref) or played[ref])], list(scenarios), names)
