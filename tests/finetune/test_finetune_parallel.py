@@ -105,3 +105,23 @@ def test_a_round_with_a_failed_episode_commits_nothing_and_resume_continues(tmp_
     done = fp.run_finetune_parallel(ft.FinetuneRequest(out=out, episodes=4, settings=None, resume=True), play,
                                     ex.SerialExecutor(), kernels=2)
     assert done.state.episodes_done == 4 and done.newly_done == 2
+
+
+def test_finetune_cli_with_two_kernels_needs_netns_and_commits_every_episode(tmp_path, monkeypatch, capsys):
+    import json
+
+    from agent import client
+    from tools import cli, kernel
+
+    # The fakes stand in for the launcher and the client (the episode object itself travels to the workers).
+    monkeypatch.setattr(kernel, "launch", FakeLauncher())
+    monkeypatch.setattr(client, "run_brigades_sync", FakeRunner())
+    out = tmp_path / "ft.npz"
+    base = ["finetune", "--rcrs-home", str(tmp_path), "--out", str(out), "--map", "test",
+            "--qtable", str(start_table(tmp_path)), "--episodes", "3", "--kernels", "2"]
+    assert cli.main(base) == 2
+    assert "--netns" in capsys.readouterr().err
+    assert cli.main([*base, "--netns", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert [r["episode"] for r in summary["rows"]] == [1, 2, 3]
+    assert QTable.load(out).provenance["finetune"]["kernels_at_once"] == 2
