@@ -145,16 +145,17 @@ def test_a_killed_worker_loses_only_its_task(tmp_path):
 
 
 def test_a_raising_task_fails_alone_or_stops_the_run():
-    tasks = [ex.Task(f"t{i}", boom if i == 1 else sleep_then, (i,) if i == 1 else (i, 0.0)) for i in range(4)]
+    tasks = [ex.Task(f"t{i}", boom if i == 0 else sleep_then, (i,) if i == 0 else (i, 0.3)) for i in range(4)]
     for executor in (ex.SerialExecutor(), ex.ProcessPool(2)):
         try:
             got = executor.run(tasks)
-            assert isinstance(got[1], ex.TaskFailed) and not got[1].lost
-            assert got[1].reason == "ValueError: bad case 1" and "Traceback" in got[1].detail
-            assert [got[i] for i in (0, 2, 3)] == [0, 2, 3]
+            assert isinstance(got[0], ex.TaskFailed) and not got[0].lost
+            assert got[0].reason == "ValueError: bad case 0" and "Traceback" in got[0].detail
+            assert got[1:] == [1, 2, 3]
             stopped = executor.run(tasks, stop_on_failure=True)
-            assert isinstance(stopped[-1], ex.TaskNotRun), "no new task starts after a failure"
-            with pytest.raises(ex.TaskError, match="t1: ValueError: bad case 1"):
+            # The failure comes first; a task already running may finish, no new one starts.
+            assert all(isinstance(r, ex.TaskNotRun) for r in stopped[2:]), "no new task starts after a failure"
+            with pytest.raises(ex.TaskError, match="t0: ValueError: bad case 0"):
                 ex.results_or_raise(stopped)
         finally:
             executor.close()

@@ -252,10 +252,21 @@ def _terminate_as_interrupt(signum, frame) -> None:  # noqa: ARG001
     raise KeyboardInterrupt
 
 
+def _term_with_parent() -> None:
+    """Linux: SIGTERM this worker when its parent dies, however it dies (a killed run leaves no orphans)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _worker_main(conn) -> None:  # noqa: ANN001 - a multiprocessing Connection
     """A pool worker: receive (index, task), send (index, ok, result or reason, traceback, wall) back."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # so `with` blocks (a kernel) clean up
+    _term_with_parent()
     try:
         while True:
             try:
@@ -330,6 +341,8 @@ class ProcessPool:
             while True:
                 for w in self._pool:
                     if w.index is None and queue and not stopping:
+                        if not w.process.is_alive():  # died while idle
+                            self._replace(w)
                         w.index = queue.popleft()
                         w.started = time.monotonic()
                         w.conn.send((w.index, tasks[w.index]))
@@ -340,6 +353,7 @@ class ProcessPool:
                     break
                 ready = set(wait_for([w.conn for w in busy] + [w.process.sentinel for w in busy]))
                 for w in busy:
+                    where = w.where  # before a dead worker is replaced
                     if w.conn in ready or (w.process.sentinel in ready and w.conn.poll()):
                         try:
                             index, ok, value, tb, wall = w.conn.recv()
@@ -359,7 +373,7 @@ class ProcessPool:
                     else:
                         continue
                     results[index] = result
-                    _finish(self.progress, on_done, index, tasks[index], result, wall, w.where)
+                    _finish(self.progress, on_done, index, tasks[index], result, wall, where)
                     if stop_on_failure and isinstance(result, TaskFailed) and not result.lost:
                         stopping = True
         except BaseException:
