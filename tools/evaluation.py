@@ -378,10 +378,14 @@ class CaseRef:
 
 
 def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategies: Sequence[str],
-                  table: QTable | None, png_dir: Path | None = None) -> list[Outcome]:
+                  table: QTable | None, png_dir: Path | None = None,
+                  paper: tuple[City, int] | None = None) -> list[Outcome]:
     """Case `index` of a family, rebuilt from (family, index) and played by every strategy: the unit of work
-    of an evaluation (a worker rebuilds the case rather than receive its city). With `png_dir`, the end of
-    each episode is drawn into ``png_dir/<scenario>-<strategy>.png``."""
+    of an evaluation (a worker rebuilds the case rather than receive its city). `paper` is the paper city
+    found by the caller (`paper_city`), so a worker on another machine need not search for it again. With
+    `png_dir`, the end of each episode is drawn into ``png_dir/<scenario>-<strategy>.png``."""
+    if paper is not None and "paper" not in _PAPER:
+        _PAPER["paper"], _PAPER["k"] = paper
     case = make_cases(family, 1, n_brigades, index)[0]
     on_end = None
     if png_dir is not None:
@@ -435,9 +439,11 @@ def evaluate(
     refs = [CaseRef(sc, k) for sc in scenarios for k in range(first_seed, first_seed + seeds)]
     earlier = {ref: finished(ref) for ref in refs} if finished is not None else {}
     todo = [ref for ref in refs if earlier.get(ref) is None]
+    paper = (_PAPER["paper"], _PAPER["k"]) if "paper" in _PAPER else None  # found by `prepare`
     tasks = [Task(f"{ref.scenario} case {ref.index}", evaluate_case,
                   (families[ref.scenario], ref.index, n_brigades, names, table,
-                   png_dir if ref.index == first_seed else None)) for ref in todo]
+                   png_dir if ref.index == first_seed else None,
+                   paper if families[ref.scenario].kind == "paper" else None)) for ref in todo]
 
     def done(i: int, _task: Task, result: Any) -> None:
         if on_case is not None and isinstance(result, list) and result:
