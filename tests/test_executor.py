@@ -71,6 +71,10 @@ ray_ex = ex.RayExecutor(None, 2)          # a local Ray instance, in a loopback-
 print(json.dumps(fingerprint(evaluate(ray_ex))))
 cli.main(["evaluate", "--scenarios", *SCENARIOS, "--strategies", *STRATEGIES[1:], "--seeds", str(SEEDS),
           "--json", "--quiet", "--ray"])  # the command, on the instance already running
+from tools.cmd_evaluate_live import check_node
+from tools.kernel.checkout import NodeHomes
+checks = ray_ex.on_every_node(check_node, NodeHomes.parse(["/no/such/rcrs"]))
+print(json.dumps([[node, getattr(r, "reason", r)] for node, r in checks]))
 ray_ex.close()
 """
 
@@ -86,8 +90,10 @@ def test_ray_local_equals_the_serial_run_bit_for_bit(serial, capsys):
     proc = subprocess.run([sys.executable, "-c", RAY_CHILD], cwd=REPO, capture_output=True, text=True,
                           timeout=300, env={**os.environ, "RAY_DEDUP_LOGS": "0"})
     assert proc.returncode == 0, proc.stderr[-3000:]
-    ray_rows, ray_cli = [json.loads(line) for line in proc.stdout.strip().splitlines()[-2:]]
+    ray_rows, ray_cli, checks = [json.loads(line) for line in proc.stdout.strip().splitlines()[-3:]]
     assert ray_rows == serial
+    # Every node checks its rcrs-server checkout before a kernel starts: here one node, and it has none.
+    assert len(checks) == 1 and "/no/such/rcrs is not a directory" in checks[0][1]
     args = ["evaluate", "--scenarios", *SCENARIOS, "--strategies", *STRATEGIES[1:], "--seeds", str(SEEDS),
             "--json", "--quiet"]
     assert cli.main(args) == 0
