@@ -9,7 +9,9 @@ Live (``--live``): the same kernel runs (test map, ``adf``, seeds 1 … K, each 
 namespace) one after another, then N at once. Hold the machine's kernel lock around the whole command so no
 other kernel runs meanwhile (``flock LOCK firebrigade bench parallel --live ...``).
 
-The load average before and after is printed: on a shared machine other processes take cores too.
+The load average before and after is printed: on a shared machine other processes take cores too, and
+Linux shares the CPU between sessions (autogroup), so under load two workers of one session get about one
+session's share; ``--own-sessions`` starts each worker in its own session to measure the pool itself.
 """
 
 from __future__ import annotations
@@ -41,6 +43,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also measure how much N episodes at once change a fine-tuned table (sim_lite episodes "
                         "on the test map standing in for kernels)")
     p.add_argument("--episodes", type=int, default=24, help="fine-tuning episodes for --finetune (default 24)")
+    p.add_argument("--own-sessions", action="store_true",
+                   help="start each pool worker in a session of its own: Linux shares the CPU between sessions "
+                        "(autogroup), so on a machine busy with other sessions this measures the pool itself "
+                        "rather than this session's share")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -61,7 +67,7 @@ def _cpu() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def bench_offline(workers: int, seeds: int) -> dict:
+def bench_offline(workers: int, seeds: int, own_sessions: bool = False) -> dict:
     from tools.cmd_evaluate import default_qtable
 
     table = load_qtable(default_qtable())
@@ -77,17 +83,18 @@ def bench_offline(workers: int, seeds: int) -> dict:
         return ev, time.perf_counter() - t0, _cpu() - c0
 
     serial, serial_s, serial_cpu = run(ex.SerialExecutor())
-    pool, pool_s, pool_cpu = run(ex.ProcessPool(workers))
+    pool, pool_s, pool_cpu = run(ex.ProcessPool(workers, own_session=own_sessions))
     same = [(o.scenario, o.strategy, o.seed, o.score) for o in serial.outcomes] == \
         [(o.scenario, o.strategy, o.seed, o.score) for o in pool.outcomes]
     cases = len(SCENARIOS) * seeds
     return {"what": f"offline evaluation: {cases} cases × {len(serial.strategies)} strategies",
             "serial": _side("serial", cases, serial_s, serial_cpu),
-            "parallel": _side(f"pool of {workers}", cases, pool_s, pool_cpu),
+            "parallel": _side(f"pool of {workers}" + (" (own sessions)" if own_sessions else ""), cases, pool_s,
+                              pool_cpu),
             "speedup": round(serial_s / pool_s, 3), "target": TARGET_RATIO, "equal_results": same}
 
 
-def bench_live(workers: int, runs: int, rcrs_home: Path, map_name: str) -> dict:
+def bench_live(workers: int, runs: int, rcrs_home: Path, map_name: str, own_sessions: bool = False) -> dict:
     from tools import live_eval as le
 
     root = Path(tempfile.mkdtemp(prefix="firebrigade-bench-parallel-"))
@@ -105,7 +112,7 @@ def bench_live(workers: int, runs: int, rcrs_home: Path, map_name: str) -> dict:
         return got, time.perf_counter() - t0, _cpu() - c0
 
     serial, serial_s, serial_cpu = run("serial", ex.SerialExecutor())
-    pool, pool_s, pool_cpu = run("pool", ex.ProcessPool(workers))
+    pool, pool_s, pool_cpu = run("pool", ex.ProcessPool(workers, own_session=own_sessions))
     return {"what": f"live {map_name} kernel runs (adf, seeds {seeds[0]}-{seeds[-1]})",
             "serial": _side("serial", runs, serial_s, serial_cpu),
             "parallel": _side(f"pool of {workers}", runs, pool_s, pool_cpu),
@@ -161,10 +168,11 @@ def run(args: argparse.Namespace) -> int:
     if args.live and args.rcrs_home is None:
         raise UsageError("--live needs --rcrs-home (or $RCRS_HOME): a built rcrs-server checkout")
     out: dict = {"cpus": os.cpu_count(), "load_before": _load(), "benches": []}
-    out["benches"].append(bench_offline(args.workers, args.seeds))
+    out["benches"].append(bench_offline(args.workers, args.seeds, args.own_sessions))
     if args.live:
         try:
-            out["benches"].append(bench_live(args.workers, args.runs, Path(args.rcrs_home).resolve(), args.map))
+            out["benches"].append(bench_live(args.workers, args.runs, Path(args.rcrs_home).resolve(), args.map,
+                                             args.own_sessions))
         except Exception as exc:  # a kernel that will not run: say so, keep the offline figures
             from tools.live_eval import LiveEvalError
 

@@ -262,8 +262,10 @@ def _term_with_parent() -> None:
         pass
 
 
-def _worker_main(conn) -> None:  # noqa: ANN001 - a multiprocessing Connection
+def _worker_main(conn, own_session: bool = False) -> None:  # noqa: ANN001 - a multiprocessing Connection
     """A pool worker: receive (index, task), send (index, ok, result or reason, traceback, wall) back."""
+    if own_session:
+        os.setsid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent decides
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # so `with` blocks (a kernel) clean up
     _term_with_parent()
@@ -312,10 +314,15 @@ class ProcessPool:
 
     name = "pool"
 
-    def __init__(self, workers: int, progress: TaskProgress | None = None, context: str | None = None) -> None:
+    def __init__(self, workers: int, progress: TaskProgress | None = None, context: str | None = None,
+                 own_session: bool = False) -> None:
+        """`own_session`: each worker in a session of its own. Linux's scheduler (autogroup) shares the CPU
+        between sessions, so on a busy machine N workers of one session get one session's share; only
+        `bench parallel --own-sessions` uses this, to measure the pool itself on a shared machine."""
         if workers < 1:
             raise ValueError(f"a pool needs at least one worker, got {workers}")
         self.workers = workers
+        self.own_session = own_session
         self.progress = progress
         self.ctx = mp.get_context(context or default_context())
         self._pool: list[_Worker] = []
@@ -323,7 +330,7 @@ class ProcessPool:
 
     def _spawn(self) -> _Worker:
         parent, child = self.ctx.Pipe()
-        p = self.ctx.Process(target=_worker_main, args=(child,), daemon=True,
+        p = self.ctx.Process(target=_worker_main, args=(child, self.own_session), daemon=True,
                              name=f"firebrigade-worker-{self._spawned + 1}")
         p.start()
         child.close()
