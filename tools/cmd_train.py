@@ -108,6 +108,9 @@ def rule_from(args: argparse.Namespace) -> training.Convergence:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lessons", default="1-6", help="lessons to train, e.g. 1-6, 1-5, 6 or 1,3,5 (default 1-6)")
     p.add_argument("--seed", type=int, default=0, help="training seed: maps, placements, exploration (default 0)")
+    p.add_argument("--seeds", metavar="A-B",
+                   help="train one table per seed of A-B (or A,B,C) instead, written as OUT-seedN (and "
+                        "CSV-seedN), and print a summary over seeds; see --workers and --ray")
     p.add_argument("--init", type=Path, help="start from this Q-table instead of a zero table")
     p.add_argument("--out", type=Path, default=Path(DEFAULT_OUT),
                    help=f"Q-table to write when the curriculum completes (default ./{DEFAULT_OUT}); after every "
@@ -122,6 +125,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="record a small re-evaluation (scenarios, seeds, results) in the table's provenance, "
                         "which tests replay to prove the table still plays the same")
     add_training_flags(p)
+    from tools.executor import add_executor_arguments
+
+    add_executor_arguments(p, what="the seeds of --seeds")
 
 
 class Progress:
@@ -209,6 +215,12 @@ def run(args: argparse.Namespace) -> int:
 
     lessons = lessons_from(args)
     hyper, rule = hyper_from(args), rule_from(args)
+    if args.seeds is not None:
+        from tools import sweep
+
+        if args.resume:
+            raise UsageError("--resume continues one table's curriculum; a --seeds sweep is re-run whole")
+        return sweep.run_sweep(args, lessons, hyper, rule, load_qtable(args.init) if args.init is not None else None)
     checkpoint = ckpt.checkpoint_path(args.out)
     run_settings = ckpt.settings(args.seed, lessons, hyper, rule)
     done: list[training.LessonResult] = []

@@ -369,6 +369,47 @@ def interval_cell(s: Summary, signed: bool = False) -> str:
     return f"{s.mean:{f}} [{s.lo:{f}}, {s.hi:{f}}]"
 
 
+@dataclass(frozen=True)
+class CaseRef:
+    """Which case, without its city: what `evaluate`'s callbacks get (the case itself may live in a worker)."""
+
+    scenario: str
+    index: int  # seed index within the scenario
+    seed: int | None = None  # the episode seed, once the case has run
+
+
+def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategies: Sequence[str],
+                  table: QTable | None, png_dir: Path | None = None,
+                  paper: tuple[City, int] | None = None) -> list[Outcome]:
+    """Case `index` of a family, rebuilt from (family, index) and played by every strategy: the unit of work
+    of an evaluation (a worker rebuilds the case rather than receive its city). `paper` is the paper city
+    found by the caller (`paper_city`), so a worker on another machine need not search for it again. With
+    `png_dir`, the end of each episode is drawn into ``png_dir/<scenario>-<strategy>.png``."""
+    if paper is not None and "paper" not in _PAPER:
+        _PAPER["paper"], _PAPER["k"] = paper
+    case = make_cases(family, 1, n_brigades, index)[0]
+    on_end = None
+    if png_dir is not None:
+        from sim_lite.render import render_city
+
+        def on_end(case: Case, strategy: str, env: FireEnv) -> None:
+            render_city(case.city, env.last_view, png_dir / f"{case.scenario}-{strategy}.png",
+                        title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
+
+    return run_case(case, strategies, table, on_end)
+
+
+def prepare(families: Sequence[ScenarioFamily]) -> None:
+    """Build what cases share — the paper city, the real maps — once here: a bad map fails now with its own
+    error, and forked workers inherit it instead of each rebuilding it."""
+    for family in families:
+        if family.kind == "paper":
+            paper_city()
+        elif family.kind == "map":
+            _load(family.map_dir)
+            read_map_config(family.map_dir)
+
+
 def evaluate(
     table: QTable | None,
     scenarios: Sequence[str],
@@ -379,23 +420,36 @@ def evaluate(
     extra_maps: Sequence[Path] = (),
     n_brigades: int = 2,
     first_seed: int = 0,
-    on_case: Callable[[Case, list[Outcome]], None] | None = None,
-    on_end: Callable[[Case, str, FireEnv], None] | None = None,
-    finished: Callable[[Case], list[Outcome] | None] | None = None,
+    on_case: Callable[[CaseRef, list[Outcome]], None] | None = None,
+    png_dir: Path | None = None,
+    executor: Any = None,
+    finished: Callable[[CaseRef], list[Outcome] | None] | None = None,
 ) -> Evaluation:
-    """`finished(case)`: the outcomes of a case already played (a resumed checkpoint), or None to play it."""
+    """Every strategy on every case, on `executor` (`tools.executor`; default serial), in case order.
+    `on_case` sees each case's outcomes as it finishes (in this process, in finishing order); `finished`
+    may return the outcomes of a case done by an earlier run, which is then not played again; pictures of
+    the first seed's episodes go to `png_dir`."""
+    from tools.executor import SerialExecutor, Task, results_or_raise
+
     families = scenario_families(maps_dir, extra_maps)
     unknown = [s for s in scenarios if s not in families]
     if unknown:
         raise ValueError(f"unknown scenario {unknown[0]!r}; known: {', '.join(families)}")
     names = list(strategies) if strategies is not None else ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
-    outcomes: list[Outcome] = []
-    for sc in scenarios:
-        for case in make_cases(families[sc], seeds, n_brigades, first_seed):
-            got = finished(case) if finished is not None else None
-            if got is None:
-                got = run_case(case, names, table, on_end)
-            outcomes.extend(got)
-            if on_case is not None:
-                on_case(case, got)
-    return Evaluation(outcomes, list(scenarios), names)
+    prepare([families[sc] for sc in scenarios])
+    refs = [CaseRef(sc, k) for sc in scenarios for k in range(first_seed, first_seed + seeds)]
+    earlier = {ref: finished(ref) for ref in refs} if finished is not None else {}
+    todo = [ref for ref in refs if earlier.get(ref) is None]
+    paper = (_PAPER["paper"], _PAPER["k"]) if "paper" in _PAPER else None  # found by `prepare`
+    tasks = [Task(f"{ref.scenario} case {ref.index}", evaluate_case,
+                  (families[ref.scenario], ref.index, n_brigades, names, table,
+                   png_dir if ref.index == first_seed else None,
+                   paper if families[ref.scenario].kind == "paper" else None)) for ref in todo]
+
+    def done(i: int, _task: Task, result: Any) -> None:
+        if on_case is not None and isinstance(result, list) and result:
+            on_case(CaseRef(todo[i].scenario, todo[i].index, result[0].seed), result)
+
+    results = results_or_raise((executor or SerialExecutor()).run(tasks, done, stop_on_failure=True))
+    played = dict(zip(todo, results, strict=True))
+    return Evaluation([o for ref in refs for o in (earlier.get(ref) or played[ref])], list(scenarios), names)
