@@ -99,6 +99,11 @@ def run(args: argparse.Namespace) -> int:
         key = _case_key(case)
         if key not in journal.units:
             journal.add(key, [{"strategy": o.strategy, "seed": o.seed, "score": o.score} for o in outcomes])
+        top = max(o.score for o in outcomes)
+        leaders = [o.strategy for o in outcomes if o.score == top]
+        best = (f"all {len(leaders)} strategies tie at {top:.3f}" if len(leaders) == len(outcomes)
+                else f"best {', '.join(leaders)} {top:.3f}")
+        status.show(f"evaluate {case.scenario} seed {case.seed}: {best}", force=True)
 
     def finished(case: evaluation.CaseRef) -> list | None:
         rows = journal.units.get(_case_key(case))
