@@ -29,8 +29,18 @@ kernel run (tests/sim_lite/test_env_trace.py): same tank levels step by step, sa
 reset view already shows scenario fires as heating, the kernel's first KASense not yet; commands on it are
 dropped either way.)
 
-What the view does not model: it is the whole world (no line-of-sight perception, no communication), with exact
-HP (the kernel rounds other agents' HP to 1000s); brigades take no damage and meet no blockades.
+**Perception** (``perception``): ``"los"`` (the default) gives the decision module what the kernel's
+line-of-sight perception would have told the team (`sim_lite.perception`, PROTOCOL.md §5.8): after every step
+each brigade perceives from its position with the map's ``perception.los.*`` settings (``perception_config``;
+`read_map_config` reads them), and the sightings are folded into one `TeamBelief`, as the live agent's
+`WorldModel` folds its team's KASense: buildings hold their last seen fieryness and (integer) temperature,
+``view.last_seen`` the step each was last seen (`agent.world.NEVER_SEEN` before), civilians are those seen at
+least once, with HP and damage rounded as the kernel reports them. The step reward is that view's, as on the
+kernel, where the agent only knows what it saw; scores are always the true world's. ``"omniscient"`` keeps the
+whole world in the view (exact values, every building seen every step), for experiments.
+
+What the view does not model: communication (the team shares one model, as the live agent's brigades of one
+process do); brigades take no damage and meet no blockades.
 """
 
 from __future__ import annotations
@@ -52,14 +62,23 @@ from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECOND
 from sim_lite.city import HYDRANT, REFUGE, City, Scenario
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
+from sim_lite.perception import (
+    PERCEPTION_MODES,
+    PerceptionConfig,
+    TeamBelief,
+    line_of_sight,
+    read_perception_config,
+    round_to_precision,
+)
 from sim_lite.rcrs_cfg import read_cfgs
 from sim_lite.roads import RoadGraph
 from sim_lite.score import Score, Scorer
+from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
 
 IGNITION_TEMPERATURE = 47.0  # resq-fire.*_ignition default, for fire models without `ignition_temperature`
-PROFILES = ("fire_era", "head")
+PROFILES = PROFILE_NAMES  # world profiles (sim_lite.world_profile)
 
 
 class FireModelLike(Protocol):
@@ -116,7 +135,7 @@ class FireEnv:
         city: City,
         *,
         n_brigades: int | None = None,
-        profile: str = "fire_era",
+        profile: str | WorldProfile = DEFAULT_PROFILE,
         fire_config: FireConfig | None = None,
         params: Any = None,
         steps: int = 300,
@@ -129,10 +148,14 @@ class FireEnv:
         early_termination: bool = True,
         ignite_at: dict[int, Sequence[int]] | None = None,
         civilians_walk: bool = False,
+        perception: str = "los",
+        perception_config: PerceptionConfig | None = None,
         rng: np.random.Generator | None = None,
         scenario: Scenario | None = None,
     ) -> None:
-        """`extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
+        """`profile`: the world (`sim_lite.world_profile`, the same object the kernel launcher reads): its
+        civilian model, its random ignition rate unless `ignition` is given, its score (`score_name`).
+        `extra_fires`: building ids lit before step 1 besides the scenario's. `speed_sd` (mm/s): per-brigade
         walking-speed spread drawn at reset (the kernel's is 100; 0 keeps every brigade at 42 m/step).
         `early_termination`: False runs every episode to `steps` (benchmarks). `ignite_at`: step -> building
         indices lit just before that step (0: at reset, like scenario fires), for staged lessons; the episode
@@ -140,25 +163,34 @@ class FireEnv:
         nearest refuge (the sample civilian agent's rule, `sim_lite.civilians.CivilianWalk`); off by default.
         `collapse`: the collapse simulator's earthquake at t = 1 and its injuries at t = 2; off by default
         because it does not depend on fire fighting. `rng`: the generator a `reset()` without seed draws from
-        (default: seeded with 0, so every run is reproducible). `scenario`: fires, civilians and brigade starts
-        to use instead of `city.scenario` (the city itself is never changed, so several envs can share it)."""
-        if profile not in PROFILES:
-            raise ValueError(f"unknown profile {profile!r}; known: {', '.join(PROFILES)}")
+        (default: seeded with 0, so every run is reproducible). `perception`: "los" or "omniscient" (module
+        docstring); `perception_config`: the map's `perception.los.*` (default: the shipped maps' values).
+        `scenario`: fires, civilians and brigade starts to use instead of `city.scenario` (the city itself is
+        never changed, so several envs can share it)."""
+        self.world = get_profile(profile)  # ProfileError (a ValueError) names an unknown one
         if steps < 1:
             raise ValueError(f"steps must be ≥ 1, got {steps}")
+        if perception not in PERCEPTION_MODES:
+            raise ValueError(f"unknown perception {perception!r}; known: {', '.join(PERCEPTION_MODES)}")
         self.city = city
         self.static = city.map_static()
-        self.profile = profile
+        self.profile = self.world.name
         self.config = fire_config or FireConfig()
         self.params = params
         self.steps = int(steps)
-        self.ignition_params = ignition or IgnitionParams()
+        # Random ignitions: the caller's, else the profile's rate, else none (staged fires only).
+        lam = self.world.ignition_lambda
+        self.ignition_params = ignition or IgnitionParams(random_lambda=0.0 if lam is None else lam)
         self.collapse = collapse
         self.misc = misc or MiscParams()
         self.speed_sd = float(speed_sd)
         self.fire_factory = fire_factory or _default_fire_factory
         self.early_termination = early_termination
         self.civilians_walk = civilians_walk
+        self.perception = perception
+        self.perception_config = perception_config or PerceptionConfig()
+        self.sight = line_of_sight(city, self.perception_config) if perception == "los" else None
+        self.belief: TeamBelief | None = None
         self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
         self._last_scheduled = max(self.ignite_at, default=0)
         self.refill_threshold: int | None = None  # None: agent.decision.rules' default; strategies may set it
@@ -183,6 +215,11 @@ class FireEnv:
         self._master = rng if rng is not None else np.random.default_rng(0)
         self.time = 0
         self.fire: FireModelLike | None = None
+
+    @property
+    def score_name(self) -> str:
+        """'legacy' or 'rsl21': the profile's score function (the map's own for `head`: RSL21 today)."""
+        return self.world.score or "rsl21"
 
     # ---- Gymnasium-shaped API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None) -> tuple[FireView, dict[str, Any]]:
@@ -218,7 +255,7 @@ class FireEnv:
         civ_xy = self.graph.node_xy[np.asarray(self._civ_nodes, dtype=np.int64)].reshape(-1, 2)
         self.civilians = Civilians(
             self.civilian_ids, civ_building, civ_xy, self._refuge_mask, self.city.code,
-            profile=self.profile, params=self.misc,
+            profile=self.world.civilian_model, params=self.misc,
         )
         self._walk = (
             CivilianWalk(self.civilians, self.graph, self._civ_nodes, np.flatnonzero(self._refuge_mask), CIVILIAN_MM_PER_STEP)
@@ -231,6 +268,9 @@ class FireEnv:
         self._fier = np.asarray(self.fire.fieryness, dtype=np.int64).copy()
         self._temp = np.asarray(self.fire.temperature, dtype=np.float64).copy()
         self._update_refill_mode()
+        if self.sight is not None:
+            self.belief = TeamBelief(self._n_buildings, self.civilians.ids, self.perception_config)
+            self._civ_sight: dict[tuple[float, float], np.ndarray] = {}
         view = self._view()
         score = self._scorer.score(self._fier, self.civilians.hp)
         info = StepInfo(0, step_reward(view), score, np.bincount(self._fier, minlength=9), 0, 0, 0).as_dict()
@@ -306,15 +346,25 @@ class FireEnv:
         civ = copy.deepcopy(self.civilians)
         rng = np.random.default_rng(self._civ_rng.integers(2**63))
         rest = 0.0
+        bel = self.belief
+
+        def seen(hp: np.ndarray, damage: np.ndarray) -> dict[str, np.ndarray]:
+            # Under line of sight the team goes on knowing the civilians it knows, at the kernel's precision.
+            if bel is None:
+                return {"civilian_hp": hp.copy(), "civilian_damage": damage.copy()}
+            known = bel.civ_known
+            return {"civilian_hp": round_to_precision(hp[known], bel.config.hp_precision),
+                    "civilian_damage": round_to_precision(damage[known], bel.config.damage_precision)}
+
         for t in range(self.time + 1, self.steps + 1):
             hurt = (civ.hp > 0) & (civ.d > 0).any(axis=1)
             if not hurt.any():
                 # Nothing changes any more: every remaining step has the same reward.
-                v = dataclasses.replace(view, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+                v = dataclasses.replace(view, **seen(civ.hp, civ.damage))
                 rest += step_reward(v).total * (self.steps + 1 - t)
                 break
             civ.step(rng, self._fier)
-            v = dataclasses.replace(view, time=t, civilian_hp=civ.hp.copy(), civilian_damage=civ.damage.copy())
+            v = dataclasses.replace(view, time=t, **seen(civ.hp, civ.damage))
             rest += step_reward(v).total
         score = self._scorer.score(self._fier, civ.hp)
         self.final_score = score
@@ -338,7 +388,27 @@ class FireEnv:
         t_ign = getattr(self.fire, "ignition_temperature", IGNITION_TEMPERATURE)
         return not bool((self._temp >= t_ign)[self._inflammable].any())
 
+    def _perceive(self) -> None:
+        """Fold this step's line-of-sight perception of every brigade into the team's beliefs."""
+        sight, civ, b = self.sight, self.civilians, self.brigades
+        seen_b = np.zeros(self._n_buildings, dtype=bool)
+        seen_c = np.zeros(civ.n, dtype=bool)
+        # Civilians stand still unless they walk: then whom a position sees is kept for the episode.
+        civ_sight = self._civ_sight if self._walk is None else {}
+        for k in range(b.n):
+            key = (float(b.xy[k, 0]), float(b.xy[k, 1]))
+            seen_b[sight.buildings_seen(*key)] = True
+            if civ.n:
+                mask = civ_sight.get(key)
+                if mask is None:
+                    mask = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
+                seen_c |= mask
+        self.belief.observe(self.time, np.flatnonzero(seen_b), self._fier, self._temp, np.flatnonzero(seen_c),
+                            civ.xy, civ.building, civ.hp, civ.damage)
+
     def _view(self) -> FireView:
+        if self.belief is not None:
+            return self._belief_view()
         civ = self.civilians
         b = self.brigades
         return FireView(
@@ -355,6 +425,28 @@ class FireEnv:
             brigade_xy=b.xy.copy(),
             brigade_water=b.water.copy(),
             config=self.config,
+        )
+
+    def _belief_view(self) -> FireView:
+        """The team's beliefs after this step's perception (civilians: the ones seen so far, by id)."""
+        self._perceive()
+        bel, b = self.belief, self.brigades
+        known = np.flatnonzero(bel.civ_known)
+        return FireView(
+            static=self.static,
+            time=self.time,
+            fieryness=bel.fieryness.copy(),
+            temperature=bel.temperature.copy(),
+            civilian_ids=bel.civilian_ids[known],
+            civilian_xy=bel.civ_xy[known],
+            civilian_building=bel.civ_building[known],
+            civilian_hp=bel.civ_hp[known],
+            civilian_damage=bel.civ_damage[known],
+            brigade_ids=b.ids,
+            brigade_xy=b.xy.copy(),
+            brigade_water=b.water.copy(),
+            config=self.config,
+            last_seen=bel.last_seen.copy(),
         )
 
 
@@ -468,11 +560,12 @@ class MapConfig:
     random_lambda: float
     timesteps: int
     legacy_score: bool
+    perception: PerceptionConfig = PerceptionConfig()
 
 
 def read_map_config(map_dir: str | Path) -> MapConfig:
-    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps` and the score function
-    of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
+    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps`, the score function and
+    `perception.los.*` of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
     cfg = Path(map_dir) / "config"
     keys = read_cfgs(cfg / name for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"))
 
@@ -491,6 +584,7 @@ def read_map_config(map_dir: str | Path) -> MapConfig:
         random_lambda=num("ignition.random.lambda", 0.0),
         timesteps=int(num("kernel.timesteps", 300)),
         legacy_score="Legacy" in keys.get("score.function", ""),
+        perception=read_perception_config(map_dir),
     )
 
 
