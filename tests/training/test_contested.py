@@ -1,0 +1,114 @@
+"""The contested-city benchmark: case drawing (splits, placements), episodes, the headroom tools and the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from agent.decision.actions import NEAREST_TO_CIVILIAN
+from agent.decision.features import NUM_STATES
+from agent.decision.strategies import make_strategy
+from sim_lite import benchmarks
+from sim_lite.city import BUILDING
+from tools import contested
+from tools.cli import main
+
+# Short episodes keep the tests fast; the placement rules are those of the real families.
+SHORT_CITY = dataclasses.replace(benchmarks.FAMILIES["contested-city"], steps=60, blocks=((3, 3),))
+
+
+def _digest(case: benchmarks.ContestedCase) -> tuple:
+    return (case.seed, case.civilians, case.brigade_roads, tuple(sorted(case.ignite_at.items())),
+            case.city.building_xy.round(3).tobytes())
+
+
+def test_cases_are_reproducible_and_the_splits_disjoint():
+    a = benchmarks.make_cases(SHORT_CITY, "tuning", 3)
+    b = benchmarks.make_cases(SHORT_CITY, "tuning", 3)
+    held = benchmarks.make_cases(SHORT_CITY, "heldout", 3)
+    assert [_digest(c) for c in a] == [_digest(c) for c in b]
+    assert not {_digest(c) for c in a} & {_digest(c) for c in held}
+    assert [c.index for c in benchmarks.make_cases(SHORT_CITY, "heldout", 2, first=5)] == [5, 6]
+    assert _digest(benchmarks.make_cases(SHORT_CITY, "heldout", 1, first=2)[0]) == _digest(held[2])
+
+
+def test_a_case_has_spread_civilians_staged_waves_and_random_ignitions():
+    fam = SHORT_CITY
+    for case in benchmarks.make_cases(fam, "tuning", 4):
+        city = case.city
+        assert fam.civilians[0] <= len(case.civilians) <= fam.civilians[1]
+        assert len(set(case.civilians)) == len(case.civilians)
+        assert all(city.building_urn[c] == BUILDING for c in case.civilians)
+        fires = [b for v in case.ignite_at.values() for b in v]
+        assert not set(fires) & set(case.civilians)
+        assert len(set(fires)) == len(fires)
+        assert set(case.ignite_at) <= {w * fam.wave_gap for w in range(fam.waves)}
+        assert len(case.ignite_at) >= 2  # several waves: more fire arrives while the brigades fight
+        assert len(case.brigade_roads) == fam.n_brigades
+        assert case.random_lambda == pytest.approx(benchmarks.FIRE_ERA_LAMBDA_PER_BUILDING * city.n_buildings)
+    head = benchmarks.make_cases(fam, "tuning", 1, profile="head")[0]
+    assert head.random_lambda == 0.0
+
+
+def test_bad_names_are_one_clear_error():
+    with pytest.raises(ValueError, match="unknown contested family"):
+        benchmarks.make_cases("nope", "tuning", 1)
+    with pytest.raises(ValueError, match="unknown split"):
+        benchmarks.make_cases(SHORT_CITY, "nope", 1)
+    with pytest.raises(ValueError, match="needs the folder"):
+        benchmarks.make_cases("contested-test", "tuning", 1)
+
+
+def test_an_episode_is_deterministic_and_the_staged_fires_burn():
+    case = benchmarks.make_cases(SHORT_CITY, "tuning", 1)[0]
+    env = benchmarks.case_env(case)
+    r1 = benchmarks.run_case(case, make_strategy("adf"), env)
+    r2 = benchmarks.run_case(case, make_strategy("adf"), env)
+    assert r1.legacy == r2.legacy and r1.fieryness_counts == r2.fieryness_counts
+    assert r1.steps == SHORT_CITY.steps  # no early end: random ignitions may always come
+    assert sum(r1.fieryness_counts[1:4]) + sum(r1.fieryness_counts[5:]) > 0  # something burnt
+    assert r1.score["n_civilians"] == len(case.civilians)
+
+
+def test_table_policy_is_what_its_qtable_plays():
+    rng = np.random.default_rng(0)
+    actions = rng.integers(0, 4, NUM_STATES)
+    table = contested.TablePolicy(actions).to_qtable(made_by="test")
+    assert (table.greedy_actions() == actions).all()
+    case = benchmarks.make_cases(SHORT_CITY, "tuning", 1)[0]
+    env = benchmarks.case_env(case)
+    a = benchmarks.run_case(case, contested.TablePolicy(actions), env).legacy
+    b = benchmarks.run_case(case, contested.player("qtable", table, case), env).legacy
+    assert a == b
+
+
+def test_policy_search_never_ends_below_its_start():
+    cases = benchmarks.make_cases(dataclasses.replace(SHORT_CITY, steps=40), "tuning", 2)
+    start = contested.score_policy(contested.TablePolicy(np.full(NUM_STATES, NEAREST_TO_CIVILIAN)), cases).mean()
+    actions, found, evaluations = contested.policy_search(cases, NEAREST_TO_CIVILIAN, max_states=2)
+    assert found >= start - 1e-12
+    assert evaluations >= 1
+    assert contested.score_policy(contested.TablePolicy(actions), cases).mean() == pytest.approx(found)
+
+
+def test_cli_json_has_results_and_paired_margins(maps_dir, capsys):
+    rc = main(["evaluate", "--benchmark", "contested", "--families", "contested-test", "--seeds", "2",
+               "--strategies", "extinguish_easiest", "adf", "--maps", str(maps_dir), "--json", "--quiet"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {(r["scenario"], r["strategy"]) for r in out["results"]} == {
+        ("contested-test", s) for s in ("qtable", "extinguish_easiest", "adf")}
+    assert all(r["n"] == 2 and len(r["ci95"]) == 2 and "sqrt_b" in r for r in out["results"])
+    assert {m["over"] for m in out["margins"]} == {"extinguish_easiest", "adf"}
+    m = out["margins"][0]
+    lo, hi = m["ci95"]
+    assert lo <= m["mean"] <= hi and m["n"] == 2
+
+
+def test_cli_rejects_an_unknown_family(capsys):
+    assert main(["evaluate", "--benchmark", "contested", "--families", "nope", "--no-qtable"]) != 0
+    err = capsys.readouterr().err
+    assert "unknown family 'nope'" in err and "Traceback" not in err

@@ -1,0 +1,264 @@
+"""The contested-city benchmark (`sim_lite.benchmarks`) from the tools' side: evaluation with paired margins,
+the headroom figures (case-by-case oracle, best single rule, per-state policy search), brigade calibration and
+SARSA training on the benchmark's own cases.
+
+Every strategy plays the same cases with the same episode seed, so differences are paired. The score is the
+kernel's legacy score (A + H)·√B at the last step; the building term √B is reported beside it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.decision.actions import ACTIONS, target_of
+from agent.decision.features import NUM_ACTIONS, NUM_STATES, FeatureBins, analyse, features_of, state_index
+from agent.decision.policy import QPolicy
+from agent.decision.qtable import QTable
+from agent.decision.sarsa import Sarsa
+from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+from sim_lite import benchmarks
+from sim_lite.benchmarks import ContestedCase
+from tools.evaluation import QTABLE, Summary, mean_ci95, paired_difference
+
+BENCHMARKS = ("contested",)
+# Fixed rules of the headroom figures: deterministic ones only (random's best case is luck, not a rule).
+FIXED_RULES = (*ACTIONS, "adf")
+CASE_NAMESPACE = 99  # the `random` strategy's generator per case: (CASE_NAMESPACE, case seed)
+
+
+class TablePolicy:
+    """A deterministic policy given as one action per state (what a greedy Q-table plays), counting visits."""
+
+    def __init__(self, actions: Sequence[int], bins: FeatureBins | None = None, name: str = "table") -> None:
+        self.actions = np.asarray(actions, dtype=np.int64).reshape(NUM_STATES)
+        self.bins = bins or FeatureBins.default()
+        self.name = name
+        self.visits = np.zeros(NUM_STATES, dtype=np.int64)
+
+    def choose(self, view: Any, me: int) -> int | None:
+        a = analyse(view)
+        f = features_of(a, self.bins)
+        if f is None:
+            return None
+        s = state_index(f)
+        self.visits[s] += 1
+        return target_of(a, me, int(self.actions[s]))
+
+    def to_qtable(self, **provenance: Any) -> QTable:
+        """A Q-table whose greedy policy is this one (value 1 on the chosen action, 0 elsewhere, all known)."""
+        values = np.zeros((NUM_STATES, NUM_ACTIONS))
+        values[np.arange(NUM_STATES), self.actions] = 1.0
+        return QTable(values, bins=self.bins, visits=np.ones((NUM_STATES, NUM_ACTIONS), dtype=np.int64),
+                      provenance=dict(provenance))
+
+
+def player(name: str, table: QTable | None, case: ContestedCase) -> Any:
+    if name == QTABLE:
+        if table is None:
+            raise ValueError("strategy 'qtable' needs a Q-table")
+        return QPolicy(table)
+    return make_strategy(name, np.random.default_rng([CASE_NAMESPACE, case.seed]))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Evaluation: every strategy on every case of the families, legacy score and √B, paired margins.
+
+
+@dataclass
+class ContestedEvaluation:
+    families: list[str]
+    strategies: list[str]
+    legacy: dict[tuple[str, str], list[float]] = field(default_factory=dict)
+    sqrt_b: dict[tuple[str, str], list[float]] = field(default_factory=dict)
+
+    def add(self, fam: str, strategy: str, legacy: float, sqrt_b: float) -> None:
+        self.legacy.setdefault((fam, strategy), []).append(float(legacy))
+        self.sqrt_b.setdefault((fam, strategy), []).append(float(sqrt_b))
+
+    def summary(self, fam: str, strategy: str, metric: str = "legacy") -> Summary:
+        return mean_ci95(getattr(self, metric)[(fam, strategy)])
+
+    def margin(self, fam: str, over: str, of: str = QTABLE, metric: str = "legacy") -> Summary:
+        data = getattr(self, metric)
+        return paired_difference(data[(fam, of)], data[(fam, over)])
+
+    def best_fixed(self, fam: str, metric: str = "legacy") -> str:
+        fixed = [s for s in self.strategies if s != QTABLE]
+        return max(fixed, key=lambda s: self.summary(fam, s, metric).mean)
+
+    def to_json(self) -> dict:
+        def ci(s: Summary) -> dict:
+            return {"mean": round(s.mean, 6), "ci95": [round(s.lo, 6), round(s.hi, 6)], "n": s.n}
+
+        rows, margins = [], []
+        for fam in self.families:
+            for st in self.strategies:
+                rows.append({"scenario": fam, "strategy": st, **ci(self.summary(fam, st)),
+                             "sqrt_b": ci(self.summary(fam, st, "sqrt_b"))})
+            if QTABLE in self.strategies:
+                for st in self.strategies:
+                    if st != QTABLE:
+                        margins.append({"scenario": fam, "over": st, **ci(self.margin(fam, st)),
+                                        "sqrt_b": ci(self.margin(fam, st, metric="sqrt_b"))})
+        return {"results": rows, "margins": margins}
+
+    def markdown(self) -> str:
+        lines = ["| strategy | " + " | ".join(f"{f} legacy | {f} √B" for f in self.families) + " |",
+                 "|---|" + "---|---|" * len(self.families)]
+        for st in self.strategies:
+            cells = []
+            for fam in self.families:
+                for metric in ("legacy", "sqrt_b"):
+                    s = self.summary(fam, st, metric)
+                    cells.append(f"{s.mean:.3f} [{s.lo:.3f}, {s.hi:.3f}]")
+            lines.append(f"| {st} | " + " | ".join(cells) + " |")
+        if QTABLE in self.strategies:
+            lines += ["", "| qtable − strategy | " + " | ".join(f"{f} legacy | {f} √B" for f in self.families)
+                      + " |", "|---|" + "---|---|" * len(self.families)]
+            for st in self.strategies:
+                if st == QTABLE:
+                    continue
+                cells = []
+                for fam in self.families:
+                    for metric in ("legacy", "sqrt_b"):
+                        m = self.margin(fam, st, metric=metric)
+                        cells.append(f"{m.mean:+.3f} [{m.lo:+.3f}, {m.hi:+.3f}]")
+                lines.append(f"| {st} | " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def evaluate(table: QTable | None, families: Sequence[str | benchmarks.ContestedFamily], *, cases: int, first_seed: int = 0,
+             split: str = "heldout", strategies: Sequence[str] | None = None, maps_dir: Path | None = None,
+             profile: str = "fire_era",
+             on_case: Callable[[ContestedCase, dict[str, float]], None] | None = None) -> ContestedEvaluation:
+    names = list(strategies) if strategies is not None else \
+        ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
+    fams = [benchmarks.family(f) for f in families]
+    ev = ContestedEvaluation([f.name for f in fams], names)
+    for fam in fams:
+        for case in benchmarks.make_cases(fam, split, cases, first_seed, maps_dir=maps_dir, profile=profile):
+            env = benchmarks.case_env(case)
+            got = {}
+            for st in names:
+                r = benchmarks.run_case(case, player(st, table, case), env)
+                ev.add(fam.name, st, r.legacy, benchmarks.building_term(r))
+                got[st] = float(r.legacy)
+            if on_case is not None:
+                on_case(case, got)
+    return ev
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Headroom on tuning cases: oracle over the fixed rules, best single rule, per-state policy search.
+
+
+def score_policy(policy: Any, cases: Sequence[ContestedCase], envs: Sequence[Any] | None = None) -> np.ndarray:
+    """Legacy score of one policy on each case."""
+    envs = envs or [None] * len(cases)
+    return np.array([benchmarks.run_case(c, policy, e).legacy for c, e in zip(cases, envs, strict=True)])
+
+
+@dataclass
+class Headroom:
+    family: str
+    n: int
+    rule_means: dict[str, float]
+    oracle: float  # mean over cases of the best fixed rule's score in that case
+    best_rule: str
+    best_rule_mean: float
+    search_start: str
+    search_mean: float  # the per-state policy found by coordinate ascent, on the same tuning cases
+    search_actions: list[int]
+    search_evaluations: int
+    seconds: float
+
+    def to_json(self) -> dict:
+        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+
+
+def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int = 20, sweeps: int = 1,
+                  on_step: Callable[[str], None] | None = None) -> tuple[np.ndarray, float, int]:
+    """Coordinate ascent over the states' actions on `cases`: start from the constant policy `start`; for the
+    `max_states` states visited most by it, in that order, try each other action and keep the best (strictly
+    better total). Returns (actions, mean score, evaluations)."""
+    envs = [benchmarks.case_env(c) for c in cases]
+    actions = np.full(NUM_STATES, int(start), dtype=np.int64)
+    probe = TablePolicy(actions)
+    best = score_policy(probe, cases, envs).mean()
+    order = [int(s) for s in np.argsort(-probe.visits, kind="stable") if probe.visits[s] > 0][:max_states]
+    evaluations = 1
+    for sweep in range(sweeps):
+        changed = False
+        for s in order:
+            for a in range(NUM_ACTIONS):
+                if a == actions[s]:
+                    continue
+                trial = actions.copy()
+                trial[s] = a
+                m = score_policy(TablePolicy(trial), cases, envs).mean()
+                evaluations += 1
+                if m > best + 1e-9:
+                    best, actions, changed = m, trial, True
+                if on_step is not None:
+                    on_step(f"sweep {sweep + 1} state {s} action {a}: {m:.3f} (best {best:.3f})")
+        if not changed:
+            break
+    return actions, float(best), evaluations
+
+
+def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: int = 0, maps_dir: Path | None = None,
+             profile: str = "fire_era", max_states: int = 20, sweeps: int = 1,
+             on_step: Callable[[str], None] | None = None) -> Headroom:
+    started = time.perf_counter()
+    cs = benchmarks.make_cases(fam, "tuning", cases, first_seed, maps_dir=maps_dir, profile=profile)
+    scores = {}
+    for rule in FIXED_RULES:
+        scores[rule] = np.array([benchmarks.run_case(c, make_strategy(rule)).legacy for c in cs])
+        if on_step is not None:
+            on_step(f"{fam} {rule}: {scores[rule].mean():.3f}")
+    matrix = np.array([scores[r] for r in FIXED_RULES])
+    best_rule = max(FIXED_RULES, key=lambda r: scores[r].mean())
+    start = max(range(NUM_ACTIONS), key=lambda a: scores[ACTIONS[a]].mean())
+    actions, found, evals = policy_search(cs, start, max_states=max_states, sweeps=sweeps, on_step=on_step)
+    return Headroom(benchmarks.family(fam).name, len(cs), {r: float(scores[r].mean()) for r in FIXED_RULES}, float(matrix.max(0).mean()),
+                    best_rule, float(scores[best_rule].mean()), ACTIONS[start], found, actions.tolist(), evals,
+                    time.perf_counter() - started)
+
+
+def calibrate_brigades(fam: str, counts: Sequence[int], cases: int, *, maps_dir: Path | None = None,
+                       profile: str = "fire_era") -> dict[int, tuple[str, float]]:
+    """For each brigade count: the best fixed rule on `cases` tuning cases and its mean √B (the family's
+    count is chosen so that this lies in 0.4–0.8)."""
+    out = {}
+    for n in counts:
+        cs = benchmarks.make_cases(fam, "tuning", cases, maps_dir=maps_dir, profile=profile, n_brigades=n)
+        means = {}
+        for rule in FIXED_RULES:
+            means[rule] = float(np.mean([benchmarks.building_term(benchmarks.run_case(c, make_strategy(rule)))
+                                         for c in cs]))
+        best = max(means, key=means.get)
+        out[int(n)] = (best, means[best])
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# SARSA on the benchmark's training cases (a split disjoint from tuning and held-out cases).
+
+
+def train_on_cases(table: QTable, cases: Sequence[ContestedCase], episodes: int, *, alpha: float, gamma: float,
+                   epsilon: float, seed: int, epsilon_decay: float = 0.99, epsilon_floor: float = 0.02,
+                   average_early: bool = False) -> QTable:
+    rng = np.random.default_rng([benchmarks.SPLITS["training"], seed])
+    learner = Sarsa(table, alpha, gamma, epsilon, rng, epsilon_floor, epsilon_decay, average_early=average_early)
+    envs = {}
+    for e in range(episodes):
+        case = cases[e % len(cases)]
+        env = envs.get(id(case)) or envs.setdefault(id(case), benchmarks.case_env(case))
+        benchmarks.run_episode(env, QPolicy(table, learner=learner), int(rng.integers(0, 2**31 - 1)))
+    return table
