@@ -90,7 +90,7 @@ FAMILIES: dict[str, ContestedFamily] = {
                         fires_per_wave=(1, 2), wave_gap=20, blocks=((3, 3), (4, 3), (4, 4))),
         ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
                         wave_gap=10, map_name="test"),
-        ContestedFamily("contested-sakae", "map", n_brigades=8, civilians=(15, 30), waves=5,
+        ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
                         fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
     )
 }

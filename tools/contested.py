@@ -212,6 +212,45 @@ def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int
     return actions, float(best), evaluations
 
 
+def feature_groups(feature: str) -> np.ndarray:
+    """Group id of every state: its level of one feature (`agent.decision.features.FEATURE_LAYOUT` name)."""
+    from agent.decision.features import FEATURE_LAYOUT, state_features
+
+    names = [n for n, _ in FEATURE_LAYOUT]
+    if feature not in names:
+        raise ValueError(f"unknown feature {feature!r}; known: {', '.join(names)}")
+    k = names.index(feature)
+    return np.array([state_features(s).as_tuple()[k] for s in range(NUM_STATES)], dtype=np.int64)
+
+
+def group_search(fit: Sequence[ContestedCase], check: Sequence[ContestedCase], start: int, groups: np.ndarray,
+                 *, on_step: Callable[[str], None] | None = None) -> dict:
+    """Coordinate ascent over one action per group of states (e.g. per volume level) on the `fit` cases, then
+    the policy found and the start policy scored on the disjoint `check` cases: a search with few free
+    choices and an out-of-sample check, so noise fitted on `fit` shows as a gap on `check`."""
+    fit_envs = [benchmarks.case_env(c) for c in fit]
+    per_group = np.full(int(groups.max()) + 1, int(start), dtype=np.int64)
+    best = score_policy(TablePolicy(per_group[groups]), fit, fit_envs).mean()
+    start_fit = best
+    for g in range(per_group.size):
+        for a in range(NUM_ACTIONS):
+            if a == per_group[g]:
+                continue
+            trial = per_group.copy()
+            trial[g] = a
+            m = score_policy(TablePolicy(trial[groups]), fit, fit_envs).mean()
+            if m > best + 1e-9:
+                best, per_group = m, trial
+            if on_step is not None:
+                on_step(f"group {g} action {a}: {m:.3f} (best {best:.3f})")
+    start_check = score_policy(TablePolicy(np.full(NUM_STATES, int(start))), check)
+    found_check = score_policy(TablePolicy(per_group[groups]), check)
+    diff = paired_difference(found_check, start_check)
+    return {"group_actions": per_group.tolist(), "fit_start": float(start_fit), "fit_found": float(best),
+            "check_start": float(start_check.mean()), "check_found": float(found_check.mean()),
+            "check_margin": diff.to_json(), "n_fit": len(fit), "n_check": len(check)}
+
+
 def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: int = 0, maps_dir: Path | None = None,
              profile: str = "fire_era", max_states: int = 20, sweeps: int = 1,
              on_step: Callable[[str], None] | None = None) -> Headroom:
@@ -251,11 +290,34 @@ def calibrate_brigades(fam: str, counts: Sequence[int], cases: int, *, maps_dir:
 # SARSA on the benchmark's training cases (a split disjoint from tuning and held-out cases).
 
 
+class EpisodeConsistentSarsa(Sarsa):
+    """SARSA whose ε-greedy choice is drawn once per state and episode, then kept for that episode.
+
+    Why: a brigade decides every step and a state lasts many steps, so a one-step exploratory action changes
+    almost nothing and its value cannot be told from noise; drawn once per episode, the exploration plays a
+    *policy* that differs in that state, and its return shows what the choice is worth. The update rule is
+    eq. (1) unchanged."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._episode_choice: dict[int, int] = {}
+
+    def select(self, state: int) -> int:
+        if state not in self._episode_choice:
+            self._episode_choice[state] = super().select(state)
+        return self._episode_choice[state]
+
+    def decay_epsilon(self, factor: float | None = None) -> float:
+        self._episode_choice.clear()
+        return super().decay_epsilon(factor)
+
+
 def train_on_cases(table: QTable, cases: Sequence[ContestedCase], episodes: int, *, alpha: float, gamma: float,
                    epsilon: float, seed: int, epsilon_decay: float = 0.99, epsilon_floor: float = 0.02,
-                   average_early: bool = False) -> QTable:
+                   average_early: bool = False, consistent: bool = False) -> QTable:
     rng = np.random.default_rng([benchmarks.SPLITS["training"], seed])
-    learner = Sarsa(table, alpha, gamma, epsilon, rng, epsilon_floor, epsilon_decay, average_early=average_early)
+    kind = EpisodeConsistentSarsa if consistent else Sarsa
+    learner = kind(table, alpha, gamma, epsilon, rng, epsilon_floor, epsilon_decay, average_early=average_early)
     envs = {}
     for e in range(episodes):
         case = cases[e % len(cases)]

@@ -112,3 +112,28 @@ def test_cli_rejects_an_unknown_family(capsys):
     assert main(["evaluate", "--benchmark", "contested", "--families", "nope", "--no-qtable"]) != 0
     err = capsys.readouterr().err
     assert "unknown family 'nope'" in err and "Traceback" not in err
+
+
+def test_group_search_reports_an_out_of_sample_check():
+    cases = benchmarks.make_cases(dataclasses.replace(SHORT_CITY, steps=30), "tuning", 2)
+    groups = contested.feature_groups("distance_from_civilian")
+    assert set(groups.tolist()) == {0, 1, 2}
+    r = contested.group_search(cases[:1], cases[1:], NEAREST_TO_CIVILIAN, groups)
+    assert r["fit_found"] >= r["fit_start"] - 1e-12
+    assert len(r["group_actions"]) == 3 and r["n_fit"] == 1 and r["n_check"] == 1
+    assert r["check_margin"]["mean"] == pytest.approx(r["check_found"] - r["check_start"])
+    with pytest.raises(ValueError, match="unknown feature"):
+        contested.feature_groups("nope")
+
+
+def test_episode_consistent_sarsa_keeps_its_choice_for_the_episode():
+    from agent.decision.qtable import QTable
+
+    learner = contested.EpisodeConsistentSarsa(QTable.zeros(), 0.1, 0.9, 1.0, np.random.default_rng(3))
+    first = [learner.select(7) for _ in range(20)]
+    assert len(set(first)) == 1  # ε = 1 would draw a new random action every call without the episode memory
+    seen = {first[0]}
+    for _ in range(30):
+        learner.decay_epsilon(1.0)
+        seen.add(learner.select(7))
+    assert len(seen) > 1  # a new episode draws again

@@ -1,0 +1,93 @@
+"""`firebrigade experiment contested-headroom` and `contested-calibrate`: what the contested benchmark leaves to
+learn, on its tuning cases (`tools.contested`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from sim_lite import benchmarks
+from tools import contested
+from tools.cli import UsageError
+from tools.evaluation import default_maps_dir
+from tools.progress import StatusLine
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--family", default="contested-city", choices=tuple(benchmarks.FAMILIES),
+                   help="benchmark family (default contested-city)")
+    p.add_argument("--cases", type=int, default=12, help="tuning cases (default 12)")
+    p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default="fire_era",
+                   help="world profile (default fire_era)")
+    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def add_headroom_arguments(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("--max-states", type=int, default=20,
+                   help="policy search: the most visited states tried (default 20)")
+    p.add_argument("--sweeps", type=int, default=1, help="policy search: coordinate-ascent sweeps (default 1)")
+    p.add_argument("--save", type=Path, metavar="NPZ",
+                   help="write the policy found as a Q-table (greedy = the searched action of every state)")
+
+
+def run_headroom(args: argparse.Namespace) -> int:
+    if args.cases < 1 or args.max_states < 0 or args.sweeps < 1:
+        raise UsageError("--cases and --sweeps must be ≥ 1, --max-states ≥ 0")
+    status = StatusLine(not args.quiet)
+    try:
+        h = contested.headroom(args.family, args.cases, maps_dir=args.maps or default_maps_dir(),
+                               profile=args.profile, max_states=args.max_states, sweeps=args.sweeps,
+                               on_step=status.show)
+    except (FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        status.end()
+    if args.save is not None:
+        table = contested.TablePolicy(h.search_actions).to_qtable(
+            made_by="firebrigade experiment contested-headroom", headroom=h.to_json())
+        table.save(args.save)
+    if args.json:
+        print(json.dumps(h.to_json()))
+        return 0
+    print(f"{h.family}, {h.n} tuning cases, legacy score: oracle over the fixed rules {h.oracle:.3f}, "
+          f"best single rule {h.best_rule} {h.best_rule_mean:.3f}, per-state policy search {h.search_mean:.3f} "
+          f"(from {h.search_start}, {h.search_evaluations} evaluations, {h.seconds:.0f} s)")
+    for rule, m in h.rule_means.items():
+        print(f"  {rule:32s} {m:.3f}")
+    return 0
+
+
+def add_calibrate_arguments(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("--brigades", type=int, nargs="+", required=True, metavar="N", help="brigade counts to try")
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    if args.cases < 1 or min(args.brigades) < 1:
+        raise UsageError("--cases and every --brigades must be ≥ 1")
+    try:
+        got = contested.calibrate_brigades(args.family, args.brigades, args.cases,
+                                           maps_dir=args.maps or default_maps_dir(), profile=args.profile)
+    except (FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"family": args.family, "brigades": [
+            {"n": n, "best_rule": r, "sqrt_b": round(v, 6)} for n, (r, v) in got.items()]}))
+        return 0
+    for n, (rule, v) in got.items():
+        verdict = "in 0.4–0.8" if 0.4 <= v <= 0.8 else "outside 0.4–0.8"
+        print(f"{args.family}: {n} brigades, best fixed rule {rule} keeps √B {v:.3f} ({verdict})")
+    return 0
+
+
+def register(cli) -> None:
+    cli.command("experiment contested-headroom",
+                help="contested benchmark, tuning cases: oracle over the fixed rules, best rule, policy search",
+                add_arguments=add_headroom_arguments, run=run_headroom)
+    cli.command("experiment contested-calibrate",
+                help="contested benchmark, tuning cases: √B of the best fixed rule per brigade count",
+                add_arguments=add_calibrate_arguments, run=run_calibrate)
