@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="end-of-run city pictures per scenario and strategy (first seed), and score bars")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...]}')
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--benchmark", metavar="NAME",
+                   help="evaluate on a benchmark instead (contested: the contested-city families); "
+                        "see `firebrigade evaluate --benchmark contested --help` for its options")
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
                         "see `firebrigade evaluate --live --help` for its options")
