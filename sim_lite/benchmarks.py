@@ -31,6 +31,7 @@ import numpy as np
 
 from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
+from sim_lite.env import PROFILES as ENV_PROFILES
 from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
 from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
 from sim_lite.ignition import IgnitionParams
@@ -43,7 +44,10 @@ SPLITS = {"tuning": 7101, "heldout": 7102, "training": 7103}
 # over Sakae's 626 buildings. A profile's λ for a city is this rate times the city's building count, so a small
 # city sees as many random fires per building as Sakae does.
 FIRE_ERA_LAMBDA_PER_BUILDING = 0.09 / 626
-PROFILE_LAMBDA = {"fire_era": FIRE_ERA_LAMBDA_PER_BUILDING, "head": 0.0}
+# Random-ignition rate per world profile the env knows: none at HEAD (λ 1e-6), the fire-era rate otherwise.
+PROFILE_LAMBDA = {p: (0.0 if p == "head" else FIRE_ERA_LAMBDA_PER_BUILDING) for p in ENV_PROFILES}
+# The benchmark's default world: fire hurts civilians (so the civilian term depends on the fire fighting).
+DEFAULT_PROFILE = "paper" if "paper" in ENV_PROFILES else "fire_era"
 
 
 @dataclass(frozen=True)
@@ -161,7 +165,7 @@ def draw_placement(fam: ContestedFamily, city: City, rng: np.random.Generator,
 
 
 def make_cases(name: str | ContestedFamily, split: str, count: int, first: int = 0, *, maps_dir: Path | None = None,
-               profile: str = "fire_era", n_brigades: int | None = None) -> list[ContestedCase]:
+               profile: str = DEFAULT_PROFILE, n_brigades: int | None = None) -> list[ContestedCase]:
     """Cases `first` … `first + count − 1` of a family's split."""
     fam = family(name)
     if split not in SPLITS:

@@ -18,8 +18,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", default="contested-city", choices=tuple(benchmarks.FAMILIES),
                    help="benchmark family (default contested-city)")
     p.add_argument("--cases", type=int, default=12, help="tuning cases (default 12)")
-    p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default="fire_era",
-                   help="world profile (default fire_era)")
+    p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
+                   help="world profile (default: the benchmark's, fire hurts civilians)")
     p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -42,8 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--first-seed", type=int, default=0, help="index of the first held-out case (default 0)")
     p.add_argument("--split", choices=("heldout", "tuning"), default="heldout",
                    help="case split (default heldout; tuning is for choosing tables and calibrating)")
-    p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default="fire_era",
-                   help="world profile: civilian model and random-ignition rate (default fire_era)")
+    p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
+                   help="world profile: civilian model and random-ignition rate (default: the benchmark's, fire hurts civilians)")
     p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...], "margins": [...]}')
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")

@@ -135,7 +135,7 @@ class ContestedEvaluation:
 
 def evaluate(table: QTable | None, families: Sequence[str | benchmarks.ContestedFamily], *, cases: int, first_seed: int = 0,
              split: str = "heldout", strategies: Sequence[str] | None = None, maps_dir: Path | None = None,
-             profile: str = "fire_era",
+             profile: str = benchmarks.DEFAULT_PROFILE,
              on_case: Callable[[ContestedCase, dict[str, float]], None] | None = None) -> ContestedEvaluation:
     names = list(strategies) if strategies is not None else \
         ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
@@ -252,7 +252,7 @@ def group_search(fit: Sequence[ContestedCase], check: Sequence[ContestedCase], s
 
 
 def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: int = 0, maps_dir: Path | None = None,
-             profile: str = "fire_era", max_states: int = 20, sweeps: int = 1,
+             profile: str = benchmarks.DEFAULT_PROFILE, max_states: int = 20, sweeps: int = 1,
              on_step: Callable[[str], None] | None = None) -> Headroom:
     started = time.perf_counter()
     cs = benchmarks.make_cases(fam, "tuning", cases, first_seed, maps_dir=maps_dir, profile=profile)
@@ -271,7 +271,7 @@ def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: i
 
 
 def calibrate_brigades(fam: str, counts: Sequence[int], cases: int, *, maps_dir: Path | None = None,
-                       profile: str = "fire_era") -> dict[int, tuple[str, float]]:
+                       profile: str = benchmarks.DEFAULT_PROFILE) -> dict[int, tuple[str, float]]:
     """For each brigade count: the best fixed rule on `cases` tuning cases and its mean √B (the family's
     count is chosen so that this lies in 0.4–0.8)."""
     out = {}
