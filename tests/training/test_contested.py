@@ -137,3 +137,21 @@ def test_episode_consistent_sarsa_keeps_its_choice_for_the_episode():
         learner.decay_epsilon(1.0)
         seen.add(learner.select(7))
     assert len(seen) > 1  # a new episode draws again
+
+
+def test_headroom_and_calibrate_commands(maps_dir, tmp_path, capsys):
+    from agent.decision.qtable import QTable
+
+    out = tmp_path / "searched.npz"
+    assert main(["experiment", "contested-headroom", "--family", "contested-test", "--cases", "1",
+                 "--max-states", "0", "--maps", str(maps_dir), "--save", str(out), "--json", "--quiet"]) == 0
+    h = json.loads(capsys.readouterr().out)
+    assert h["oracle"] >= h["best_rule_mean"] == pytest.approx(max(h["rule_means"].values()), abs=1e-6)
+    # No state tried: the policy found is the constant start.
+    assert h["search_mean"] == pytest.approx(h["rule_means"][h["search_start"]], abs=1e-6)
+    assert (QTable.load(out).greedy_actions() == h["search_actions"]).all()
+    assert main(["experiment", "contested-calibrate", "--family", "contested-test", "--cases", "1",
+                 "--brigades", "1", "--maps", str(maps_dir), "--json"]) == 0
+    c = json.loads(capsys.readouterr().out)
+    assert c["family"] == "contested-test" and [b["n"] for b in c["brigades"]] == [1]
+    assert 0.0 <= c["brigades"][0]["sqrt_b"] <= 1.0
