@@ -84,7 +84,48 @@ def run_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("--from", dest="start", type=Path, required=True, metavar="NPZ", help="table to start from")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="S", help="training seeds (default 0 1)")
+    p.add_argument("--episodes", type=int, default=150, help="episodes per seed (default 150)")
+    p.add_argument("--out", type=Path, required=True, metavar="NPZ", help="where the selected table goes")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from tools.cli import load_qtable
+
+    if args.cases < 1 or args.episodes < 1:
+        raise UsageError("--cases and --episodes must be ≥ 1")
+    start = load_qtable(args.start)
+    status = StatusLine(not args.quiet)
+    try:
+        best, runs = contested.train_and_select(
+            start, args.family, args.seeds, episodes=args.episodes, tuning_cases=args.cases,
+            maps_dir=args.maps or default_maps_dir(), profile=args.profile,
+            on_seed=lambda r: status.show(f"seed {r.seed}: tuning mean {r.tuning_mean:.3f} ({r.cpu_seconds:.0f} s CPU)",
+                                          force=True))
+    except (FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        status.end()
+    best.table.save(args.out)
+    summary = {"selected_seed": best.seed, "out": str(args.out),
+               "seeds": [{"seed": r.seed, "tuning_mean": round(r.tuning_mean, 6), "cpu_seconds": round(r.cpu_seconds, 1)}
+                         for r in runs]}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        for r in summary["seeds"]:
+            print(f"seed {r['seed']}: tuning mean {r['tuning_mean']:.3f}, {r['cpu_seconds']:.1f} s CPU")
+        print(f"selected seed {best.seed} -> {args.out}")
+    return 0
+
+
 def register(cli) -> None:
+    cli.command("experiment contested-train",
+                help="contested benchmark: SARSA on its training cases per seed, the best on tuning cases kept",
+                add_arguments=add_train_arguments, run=run_train)
     cli.command("experiment contested-headroom",
                 help="contested benchmark, tuning cases: oracle over the fixed rules, best rule, policy search",
                 add_arguments=add_headroom_arguments, run=run_headroom)

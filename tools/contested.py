@@ -324,3 +324,46 @@ def train_on_cases(table: QTable, cases: Sequence[ContestedCase], episodes: int,
         env = envs.get(id(case)) or envs.setdefault(id(case), benchmarks.case_env(case))
         benchmarks.run_episode(env, QPolicy(table, learner=learner), int(rng.integers(0, 2**31 - 1)))
     return table
+
+
+@dataclass
+class TrainedTable:
+    seed: int
+    table: QTable
+    tuning_mean: float
+    cpu_seconds: float
+
+
+def train_and_select(start: QTable, fam: str | benchmarks.ContestedFamily, seeds: Sequence[int], *,
+                     episodes: int = 150, training_cases: int = 40, tuning_cases: int = 12, alpha: float = 0.1,
+                     gamma: float = 0.99, epsilon: float = 0.2, epsilon_decay: float = 0.99,
+                     maps_dir: Path | None = None, profile: str = benchmarks.DEFAULT_PROFILE,
+                     on_seed: Callable[[TrainedTable], None] | None = None) -> tuple[TrainedTable, list[TrainedTable]]:
+    """From `start` (copied), episode-consistent SARSA on the family's training cases, once per seed; the table
+    kept is the one with the best greedy mean on the tuning cases (never the held-out ones)."""
+    name = benchmarks.family(fam).name
+    train = benchmarks.make_cases(fam, "training", training_cases, maps_dir=maps_dir, profile=profile)
+    tune = benchmarks.make_cases(fam, "tuning", tuning_cases, maps_dir=maps_dir, profile=profile)
+    envs = [benchmarks.case_env(c) for c in tune]
+    runs = []
+    for seed in seeds:
+        table = start.copy()
+        began = time.process_time()
+        train_on_cases(table, train, episodes, alpha=alpha, gamma=gamma, epsilon=epsilon, seed=int(seed),
+                       epsilon_decay=epsilon_decay, consistent=True)
+        cpu = time.process_time() - began
+        mean = float(score_policy(QPolicy(table), tune, envs).mean())
+        table.provenance = {
+            "made_by": "firebrigade experiment contested-train", "benchmark": "contested", "family": name,
+            "profile": profile, "seed": int(seed), "episodes": int(episodes), "training_cases": int(training_cases),
+            "alpha": alpha, "gamma": gamma, "epsilon": epsilon, "epsilon_decay": epsilon_decay,
+            "exploration": "once per state and episode", "tuning_cases": int(tuning_cases),
+            "tuning_mean": round(mean, 6), "cpu_seconds": round(cpu, 1), "previous": start.provenance or None}
+        run = TrainedTable(int(seed), table, mean, cpu)
+        runs.append(run)
+        if on_seed is not None:
+            on_seed(run)
+    best = max(runs, key=lambda r: r.tuning_mean)
+    for r in runs:
+        r.table.provenance["selected_over_seeds"] = {str(x.seed): round(x.tuning_mean, 6) for x in runs}
+    return best, runs

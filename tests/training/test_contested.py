@@ -155,3 +155,17 @@ def test_headroom_and_calibrate_commands(maps_dir, tmp_path, capsys):
     c = json.loads(capsys.readouterr().out)
     assert c["family"] == "contested-test" and [b["n"] for b in c["brigades"]] == [1]
     assert 0.0 <= c["brigades"][0]["sqrt_b"] <= 1.0
+
+
+def test_train_and_select_keeps_the_best_seed_on_tuning_cases():
+    from agent.decision.qtable import QTable
+
+    fam = dataclasses.replace(SHORT_CITY, steps=30)
+    start = QTable.zeros(default_action=0)
+    best, runs = contested.train_and_select(start, fam, [0, 1], episodes=2, training_cases=1, tuning_cases=1)
+    assert [r.seed for r in runs] == [0, 1]
+    assert best.tuning_mean == max(r.tuning_mean for r in runs)
+    assert (start.values == 0).all()  # the start table is copied, not trained in place
+    assert best.table.visits.sum() > 0
+    p = best.table.provenance
+    assert p["family"] == fam.name and p["seed"] == best.seed and set(p["selected_over_seeds"]) == {"0", "1"}
