@@ -208,13 +208,14 @@ def _fire_model(city: City, params: Any, rng: np.random.Generator) -> FireModel:
 
 
 def case_env(case: ContestedCase) -> FireEnv:
-    """The env of a case (the env reads the city's scenario when built, so cases may share one City)."""
+    """The env of a case; the case's placement goes to the env, the City is not changed (cases share it)."""
     city = case.city
-    city.scenario = replace(
+    scenario = replace(
         city.scenario, fires=(), civilians=tuple(int(city.building_ids[c]) for c in case.civilians),
         fire_brigades=tuple(int(city.road_ids[r]) for r in case.brigade_roads), ambulance_teams=(),
         police_forces=())
-    return FireEnv(city, n_brigades=len(case.brigade_roads), profile=case.profile, fire_config=case.fire_config,
+    return FireEnv(city, scenario=scenario, n_brigades=len(case.brigade_roads), profile=case.profile,
+                   fire_config=case.fire_config,
                    steps=case.steps, ignition=IgnitionParams(random_lambda=case.random_lambda),
                    ignite_at=case.ignite_at, early_termination=False, fire_factory=_fire_model)
 

@@ -44,7 +44,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="case split (default heldout; tuning is for choosing tables and calibrating)")
     p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
                    help="world profile: civilian model and random-ignition rate (default: the benchmark's, fire hurts civilians)")
-    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default ../shared/maps)")
+    p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default: the maps the package ships)")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...], "margins": [...]}')
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 

@@ -203,7 +203,7 @@ class Case:
     scenario: str
     index: int  # seed index within the scenario, 0-based
     seed: int
-    city: City  # may be shared by several cases: `placement` is applied to it when the case runs
+    city: City  # may be shared by several cases: the env gets `placement`, the city is never changed
     placement: Scenario
     fire_config: FireConfig
     steps: int
@@ -220,12 +220,10 @@ class ScenarioFamily:
 
 
 def default_maps_dir() -> Path:
-    """`../shared/maps` beside the checkout (or FIREBRIGADE_SHARED/maps), found from the package path."""
-    import os
+    """The maps the package ships (`tools.datapaths`): test/ and sakae/."""
+    from tools.datapaths import shipped_maps_dir
 
-    shared = os.environ.get("FIREBRIGADE_SHARED")
-    root = Path(shared) if shared else Path(__file__).resolve().parent.parent.parent / "shared"
-    return root / "maps"
+    return shipped_maps_dir()
 
 
 def scenario_families(maps_dir: Path | None = None, extra_maps: Sequence[Path] = ()) -> dict[str, ScenarioFamily]:
@@ -305,8 +303,7 @@ class Outcome:
 def run_case(case: Case, strategies: Sequence[str], table: QTable | None,
              on_end: Callable[[Case, str, FireEnv], None] | None = None) -> list[Outcome]:
     """Every strategy on one case, same episode seed (paired comparison)."""
-    case.city.scenario = case.placement  # the env reads the scenario once, when it is built
-    env = make_env(case.city, n_brigades=len(case.placement.fire_brigades),
+    env = make_env(case.city, scenario=case.placement, n_brigades=len(case.placement.fire_brigades),
                    fire_config=case.fire_config, steps=case.steps)
     out = []
     for name in strategies:
@@ -347,10 +344,7 @@ class Evaluation:
         lines = ["| strategy | " + " | ".join(self.scenarios) + " |",
                  "|---|" + "---|" * len(self.scenarios)]
         for st in self.strategies:
-            cells = []
-            for sc in self.scenarios:
-                s = self.summary(sc, st)
-                cells.append(f"{s.mean:.3f} [{s.lo:.3f}, {s.hi:.3f}]")
+            cells = [interval_cell(self.summary(sc, st)) for sc in self.scenarios]
             lines.append(f"| {st} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
 
@@ -362,10 +356,17 @@ class Evaluation:
                  "|---|" + "---|" * len(self.scenarios)]
         margins = {sc: self.margins(sc) for sc in self.scenarios}
         for st in others:
-            cells = [f"{margins[sc][st].mean:+.3f} [{margins[sc][st].lo:+.3f}, {margins[sc][st].hi:+.3f}]"
-                     for sc in self.scenarios]
+            cells = [interval_cell(margins[sc][st], signed=True) for sc in self.scenarios]
             lines.append(f"| {st} | " + " | ".join(cells) + " |")
         return "\n".join(lines)
+
+
+def interval_cell(s: Summary, signed: bool = False) -> str:
+    """'mean [lo, hi]'; one case has no interval, and says so instead of showing [x, x]."""
+    f = "+.3f" if signed else ".3f"
+    if s.n < 2:
+        return f"{s.mean:{f}} (1 case, no interval)"
+    return f"{s.mean:{f}} [{s.lo:{f}}, {s.hi:{f}}]"
 
 
 def evaluate(
@@ -380,7 +381,9 @@ def evaluate(
     first_seed: int = 0,
     on_case: Callable[[Case, list[Outcome]], None] | None = None,
     on_end: Callable[[Case, str, FireEnv], None] | None = None,
+    finished: Callable[[Case], list[Outcome] | None] | None = None,
 ) -> Evaluation:
+    """`finished(case)`: the outcomes of a case already played (a resumed checkpoint), or None to play it."""
     families = scenario_families(maps_dir, extra_maps)
     unknown = [s for s in scenarios if s not in families]
     if unknown:
@@ -389,7 +392,9 @@ def evaluate(
     outcomes: list[Outcome] = []
     for sc in scenarios:
         for case in make_cases(families[sc], seeds, n_brigades, first_seed):
-            got = run_case(case, names, table, on_end)
+            got = finished(case) if finished is not None else None
+            if got is None:
+                got = run_case(case, names, table, on_end)
             outcomes.extend(got)
             if on_case is not None:
                 on_case(case, got)
