@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from tools import executor as ex
 from tools import experiment_checkpoint, experiments
 from tools.cli import UsageError, interruptible, load_qtable
 from tools.cmd_train import add_learning_arguments, hyper_from
@@ -32,6 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="continue an interrupted run from its checkpoint journal (same options as that run)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     add_learning_arguments(p, epsilon_start_help="newbie's first ε", lesson_epsilon_help="expert's first ε")
+    ex.add_executor_arguments(p, what="the seeds of --seeds")
+
+
+def run_seed(seed: int, expert, hyper, rule, on_episode=None) -> experiments.ExperimentResult:  # noqa: ANN001
+    """One seed of the experiment: the unit of work (`on_episode` only when it runs in this process)."""
+    return experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule, on_episode=on_episode)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,23 +51,36 @@ def run(args: argparse.Namespace) -> int:
     rule = dataclasses.replace(experiments.EXPERIMENT_RULE, max_episodes=args.episodes)
 
     seeds = list(range(args.seed, args.seed + args.seeds))
-    results = []
     status = StatusLine(not args.quiet)
     journal = _journal(args, hyper, expert)
+    progress = ex.TaskProgress("experiment", len(seeds), status)
+    progress.skipped = sum(str(seed) in journal.units for seed in seeds)
+    pool = None
     try:
+        pool = ex.executor_from(args, progress)
+        serial = pool.name == "serial"
+        tasks = []
         for seed in seeds:
             if str(seed) in journal.units:
-                results.append(experiment_checkpoint.from_json(journal.units[str(seed)]))
                 continue
-            def progress(level: str, who: str, rec, seed=seed) -> None:
+            def on_episode(level: str, who: str, rec, seed=seed) -> None:
                 status.show(f"seed {seed} {level:6s} {who:20s} episode {rec.episode:4d} ε={rec.epsilon:.3f} "
                             f"score={rec.score:.3f}")
 
-            if expert is None:
-                status.show(f"seed {seed}: training the expert (lessons 1-5) ...", force=True)
-            results.append(experiments.expert_vs_newbie(seed, expert=expert, hyper=hyper, rule=rule,
-                                                        on_episode=progress))
-            journal.add(str(seed), experiment_checkpoint.to_json(results[-1]))
+            tasks.append(ex.Task(str(seed), run_seed,
+                                 (seed, expert, hyper, rule, on_episode if serial else None)))
+
+        def finished(_i: int, task: ex.Task, result) -> None:  # noqa: ANN001 - the executor's callback
+            if isinstance(result, experiments.ExperimentResult):
+                journal.add(task.key, experiment_checkpoint.to_json(result))
+
+        fresh = dict(zip((t.key for t in tasks),
+                         ex.results_or_raise(pool.run(tasks, finished, stop_on_failure=True)), strict=True))
+        results = [fresh[str(seed)] if str(seed) in fresh
+                   else experiment_checkpoint.from_json(journal.units[str(seed)]) for seed in seeds]
+    except (ex.ExecutorError, ex.TaskError) as exc:
+        journal.close(complete=False)
+        raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         status.end()
         journal.close(complete=False)
@@ -69,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
         return 130
     finally:
-        status.end()
+        if pool is not None:
+            pool.close()
+        progress.end()
     result = results[0]
     summaries = experiments.summarise(results) if len(results) > 1 else []
     pngs = []
