@@ -48,6 +48,9 @@ FIRE_ERA_LAMBDA_PER_BUILDING = 0.09 / 626
 PROFILE_LAMBDA = {p: (0.0 if p == "head" else FIRE_ERA_LAMBDA_PER_BUILDING) for p in ENV_PROFILES}
 # The benchmark's default world: fire hurts civilians (so the civilian term depends on the fire fighting).
 DEFAULT_PROFILE = "paper" if "paper" in ENV_PROFILES else "fire_era"
+# The README's benchmark figures were measured with the whole world in view; "los" (the env's line of sight)
+# is a named option until they are measured again.
+DEFAULT_PERCEPTION = "omniscient"
 
 
 @dataclass(frozen=True)
@@ -79,6 +82,7 @@ class ContestedCase:
     random_lambda: float
     steps: int
     profile: str
+    perception: str = DEFAULT_PERCEPTION
 
 
 def generated_city_options(blocks: tuple[int, int]) -> CityOptions:
@@ -165,7 +169,8 @@ def draw_placement(fam: ContestedFamily, city: City, rng: np.random.Generator,
 
 
 def make_cases(name: str | ContestedFamily, split: str, count: int, first: int = 0, *, maps_dir: Path | None = None,
-               profile: str = DEFAULT_PROFILE, n_brigades: int | None = None) -> list[ContestedCase]:
+               profile: str = DEFAULT_PROFILE, n_brigades: int | None = None,
+               perception: str = DEFAULT_PERCEPTION) -> list[ContestedCase]:
     """Cases `first` … `first + count − 1` of a family's split."""
     fam = family(name)
     if split not in SPLITS:
@@ -192,7 +197,7 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
         civilians, roads, ignite_at = draw_placement(fam, city, rng, brigades)
         lam = PROFILE_LAMBDA[profile] * city.n_buildings
         out.append(ContestedCase(fam.name, split, k, int(rng.integers(0, 2**31 - 1)), city, civilians, roads,
-                                 ignite_at, config, lam, steps, profile))
+                                 ignite_at, config, lam, steps, profile, perception))
     return out
 
 
@@ -215,7 +220,7 @@ def case_env(case: ContestedCase) -> FireEnv:
         fire_brigades=tuple(int(city.road_ids[r]) for r in case.brigade_roads), ambulance_teams=(),
         police_forces=())
     return FireEnv(city, scenario=scenario, n_brigades=len(case.brigade_roads), profile=case.profile,
-                   fire_config=case.fire_config,
+                   fire_config=case.fire_config, perception=case.perception,
                    steps=case.steps, ignition=IgnitionParams(random_lambda=case.random_lambda),
                    ignite_at=case.ignite_at, early_termination=False, fire_factory=_fire_model)
 

@@ -44,6 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="case split (default heldout; tuning is for choosing tables and calibrating)")
     p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
                    help="world profile: civilian model and random-ignition rate (default: the benchmark's, fire hurts civilians)")
+    p.add_argument("--perception", choices=("omniscient", "los"), default=benchmarks.DEFAULT_PERCEPTION,
+                   help="what the brigades see: the whole world (default; the README's figures) or line of sight")
     p.add_argument("--maps", type=Path, help="folder holding test/ and sakae/ (default: the maps the package ships)")
     p.add_argument("--json", action="store_true", help='print one JSON object {"results": [...], "margins": [...]}')
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -76,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         ev = contested.evaluate(table, args.families, cases=args.seeds, first_seed=args.first_seed,
                                 split=args.split, strategies=names, maps_dir=args.maps or default_maps_dir(),
-                                profile=args.profile, on_case=on_case)
+                                profile=args.profile, perception=args.perception, on_case=on_case)
     except (MapError, FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:

@@ -135,14 +135,15 @@ class ContestedEvaluation:
 
 def evaluate(table: QTable | None, families: Sequence[str | benchmarks.ContestedFamily], *, cases: int, first_seed: int = 0,
              split: str = "heldout", strategies: Sequence[str] | None = None, maps_dir: Path | None = None,
-             profile: str = benchmarks.DEFAULT_PROFILE,
+             profile: str = benchmarks.DEFAULT_PROFILE, perception: str = benchmarks.DEFAULT_PERCEPTION,
              on_case: Callable[[ContestedCase, dict[str, float]], None] | None = None) -> ContestedEvaluation:
     names = list(strategies) if strategies is not None else \
         ([QTABLE] if table is not None else []) + list(STRATEGY_NAMES)
     fams = [benchmarks.family(f) for f in families]
     ev = ContestedEvaluation([f.name for f in fams], names)
     for fam in fams:
-        for case in benchmarks.make_cases(fam, split, cases, first_seed, maps_dir=maps_dir, profile=profile):
+        for case in benchmarks.make_cases(fam, split, cases, first_seed, maps_dir=maps_dir, profile=profile,
+                                          perception=perception):
             env = benchmarks.case_env(case)
             got = {}
             for st in names:

@@ -169,3 +169,10 @@ def test_train_and_select_keeps_the_best_seed_on_tuning_cases():
     assert best.table.visits.sum() > 0
     p = best.table.provenance
     assert p["family"] == fam.name and p["seed"] == best.seed and set(p["selected_over_seeds"]) == {"0", "1"}
+
+
+def test_perception_is_the_whole_world_unless_line_of_sight_is_asked():
+    case = benchmarks.make_cases(SHORT_CITY, "tuning", 1)[0]
+    assert benchmarks.case_env(case).perception == "omniscient"  # the README's figures
+    los = benchmarks.make_cases(SHORT_CITY, "tuning", 1, perception="los")[0]
+    assert benchmarks.case_env(los).perception == "los"
