@@ -3,7 +3,10 @@
 asyncio, one process, one TCP connection per brigade (what the Java launcher does). Each connection goes
 AKConnect → KAConnectOK → AKAcknowledge → (KASense → command)* → Shutdown/EOF (PROTOCOL.md §4). Brigades are
 added one after the other until the requested number is reached or the kernel answers KAConnectError
-("No more agents"), which is reported in the summary, not raised. All brigades share one `WorldModel`.
+("No more agents"), which is reported in the summary, not raised. How the brigades share what they know is the
+team mode (`TEAM_MODES`): ``radio`` (the default, legal in competition) gives each brigade its own `WorldModel`
+and an `agent.radio.Radio` that reports its sightings on the kernel's radio; ``shared`` lets the brigades of
+this process share one `WorldModel` in memory (for experiments).
 
 A run ends cleanly, with a one-line reason and an exit code (`EXIT_CODES`), on Shutdown, EOF, a reset
 socket, a malformed frame, or a kernel that sends nothing for `stall_timeout` seconds. Each frame goes out
@@ -25,6 +28,7 @@ from typing import Any
 
 from agent.brigade import Brigade, Rest, to_message
 from agent.decision.reward import step_reward
+from agent.radio import Radio
 from agent.world import WorldModel
 from protocol import messages as m
 from protocol.errors import ProtocolError
@@ -37,6 +41,8 @@ AGENT_NAME = "firebrigade.agent"
 PROTOCOL_VERSION = 2
 READ_CHUNK = 1 << 16
 PROGRESS_EVERY = 50  # steps between progress lines (on_event)
+#: How the brigades of one run share knowledge: each its own world plus radio reports, or one world in memory.
+TEAM_MODES = ("radio", "shared")
 
 #: End reasons and the exit code each maps to (the CLI returns the worst one).
 EXIT_CODES: dict[str, int] = {
@@ -64,6 +70,7 @@ class BrigadeResult:
     targets: list[int] = field(default_factory=list)
     decision_errors: int = 0
     trace: str | None = None
+    radio: dict[str, int] | None = None  # the brigade's radio figures (team radio)
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -171,32 +178,46 @@ class _Connection:
 
 
 class _Team:
-    """State shared by the brigades of one run: the world, the team order, the policy, the reward."""
+    """State shared by the brigades of one run: the team order, the policy, the reward, and with the shared
+    team mode the one world (with the radio mode `world` is the first brigade's, for the summary)."""
 
-    def __init__(self, policy: Any, say: Callable[[str], None]) -> None:
+    def __init__(self, policy: Any, say: Callable[[str], None], mode: str = "radio") -> None:
+        if mode not in TEAM_MODES:
+            raise ValueError(f"team mode must be one of {', '.join(TEAM_MODES)}, got {mode!r}")
         self.policy = policy
         self.say = say
+        self.mode = mode
         self.world: WorldModel | None = None
         self.team: list[int] = []
         self.rewarded_times: set[int] = set()
         self.reward_sum = 0.0
         self.times: set[int] = set()
 
-    def join(self, ok: Any) -> WorldModel:
+    def join(self, ok: Any) -> tuple[WorldModel, list[int]]:
+        """The new brigade's world and the team order its tactics use."""
+        if self.mode == "radio":
+            world = WorldModel.from_connect_ok(ok)
+            if self.world is None:
+                self.world = world
+            self.team.append(int(ok.agent_id))
+            # It knows its mates only as the fire brigades of its own connect-time world.
+            mates = sorted(i for i, e in world.entities.items() if e.urn == EntityURN.FIRE_BRIGADE)
+            return world, mates
         if self.world is None:
             self.world = WorldModel.from_connect_ok(ok)
         else:
             self.world.add_agent(ok)
         self.team.append(int(ok.agent_id))
-        return self.world
+        return self.world, self.team
 
-    def account(self, time: int) -> None:
-        """Add the paper reward of the team's view once per timestep (the first brigade to act)."""
+    def account(self, time: int, world: WorldModel | None = None) -> None:
+        """Add the paper reward of the team's view once per timestep (the first brigade to act, its world)."""
         self.times.add(time)
-        if time in self.rewarded_times or self.world is None:
+        world = world if world is not None else self.world
+        if time in self.rewarded_times or world is None:
             return
         self.rewarded_times.add(time)
-        self.reward_sum += step_reward(self.world.to_fireview(self.team)).total
+        self.reward_sum += step_reward(world.to_fireview(self.team)).total
         if time % PROGRESS_EVERY == 0:
             self.say(f"step {time}: {len(self.team)} brigade(s), reward so far {self.reward_sum:g}")
 
@@ -231,7 +252,7 @@ async def _handshake(conn: _Connection, request_id: int, timeout: float) -> Any:
 
 
 async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: BrigadeResult,
-                      first_timeout: float, stall_timeout: float) -> None:
+                      first_timeout: float, stall_timeout: float, radio: Radio | None = None) -> None:
     world = brigade.world
     timeout = first_timeout
     while True:
@@ -242,6 +263,8 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
                 log.warning("brigade %d: KASense for agent %d ignored", brigade.id, msg.agent_id)
                 continue
             world.merge_sense(msg)
+            if radio is not None:
+                radio.hear(msg)
             result.last_time = t = int(msg.time)
             started = _time.perf_counter()
             try:
@@ -254,9 +277,14 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if spent * 2000.0 > world.config.think_time_ms:
                 log.warning("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t,
                             spent * 1000.0, world.config.think_time_ms)
+            if radio is not None:
+                # Before the action: the kernel may end the step as soon as every agent has acted.
+                for command in radio.commands(t, msg, getattr(brigade, "search_target", None),
+                                              getattr(brigade, "target", None)):
+                    await conn.send(command)
             if action is not None:
                 await conn.send(to_message(action, brigade.id, t))
-                team.account(t)
+                team.account(t, world)
         elif isinstance(msg, m.Shutdown):
             raise _End("shutdown", f"kernel shutdown after step {result.last_time}")
         else:
@@ -274,34 +302,36 @@ async def run_brigades(
     connect_timeout: float = 10.0,
     first_sense_timeout: float | None = None,
     on_event: Callable[[str], None] | None = None,
+    team_mode: str = "radio",
 ) -> RunSummary:
     """Connect up to `brigades` fire brigades (an int, or "all" for every free slot) and play the run.
 
     `policy` is anything with ``choose(view, me) -> building index | None`` (a strategy or a `QPolicy`); if
     it has ``end_episode(final_view)`` that is called once at the end with the team's last view.
     `first_sense_timeout` bounds the wait for step 1 (default: the kernel's connect-time + 10 s, since the
-    kernel starts only once every agent connected); `stall_timeout` every later wait.
+    kernel starts only once every agent connected); `stall_timeout` every later wait. `team_mode` is one of
+    `TEAM_MODES`.
     """
     limit = None if brigades == "all" else int(brigades)
     if limit is not None and limit < 1:
         raise ValueError("brigades must be >= 1 or 'all'")
     started = _time.monotonic()
     say = on_event or (lambda _msg: None)
-    team = _Team(policy, say)
+    team = _Team(policy, say, team_mode)
     results: list[BrigadeResult] = []
     tasks: list[asyncio.Task] = []
     record_path = Path(record_dir) if record_dir is not None else None
     if record_path is not None:
         record_path.mkdir(parents=True, exist_ok=True)
 
-    async def play(conn: _Connection, brigade: Brigade, result: BrigadeResult) -> None:
+    async def play(conn: _Connection, brigade: Brigade, result: BrigadeResult, radio: Radio | None) -> None:
         cfg = brigade.world.config
         # Before the first step the kernel may wait for every agent to connect (connect-time).
         first = first_sense_timeout
         if first is None:
             first = max(stall_timeout, cfg.connect_time_ms / 1000.0 + 10.0)
         try:
-            await _sense_loop(conn, brigade, team, result, first, stall_timeout)
+            await _sense_loop(conn, brigade, team, result, first, stall_timeout, radio)
         except _End as end:
             result.end_reason, result.detail = end.reason, end.detail
         except Exception as exc:  # a bug of ours: end this brigade with a reason, not the whole run
@@ -311,6 +341,8 @@ async def run_brigades(
             s = brigade.stats
             result.steps, result.commands = s.steps, dict(s.commands)
             result.water_sent, result.targets = s.water_sent, sorted(s.targets)
+            if radio is not None:
+                result.radio = radio.stats.to_json()
             await conn.close()
 
     conns: list[_Connection] = []
@@ -382,7 +414,7 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
             results.append(result)
             break
         try:
-            world = team.join(reply)
+            world, order = team.join(reply)
         except (ProtocolError, ValueError, KeyError, TypeError) as exc:  # a world we cannot build from it
             result.end_reason, result.detail = "protocol-error", f"KAConnectOK: {exc}"
             await conn.close()
@@ -391,9 +423,12 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
         result.agent_id = int(reply.agent_id)
         await conn.send(m.AKAcknowledge(request_id=request_id, agent_id=result.agent_id))
         say(f"request {request_id}: brigade {result.agent_id} connected")
-        brigade = Brigade(result.agent_id, world, policy, team.team)
+        brigade = Brigade(result.agent_id, world, policy, order)
+        radio = Radio.for_world(result.agent_id, world) if team.mode == "radio" else None
+        if team.mode == "radio" and radio is None:
+            say(f"brigade {result.agent_id}: the kernel config offers no radio channel; it plays on its own")
         results.append(result)
-        tasks.append(asyncio.create_task(play(conn, brigade, result)))
+        tasks.append(asyncio.create_task(play(conn, brigade, result, radio)))
     return refused
 
 

@@ -9,10 +9,12 @@ typed form: building centres/areas/floors/codes (`static`, a `MapStatic` built o
 temperature arrays aligned with it (updated during the merge, so `to_fireview` only copies), civilians, the
 road graph with cached shortest paths (`graph`), refuges and hydrants, and the kernel config as typed values.
 
-One model per team: several brigades of one process share a `WorldModel` and merge their own KASense into it.
-Each perception reports current values of what that brigade sees now, so folding them in arrival order gives
-the union of the team's knowledge, newest first; every brigade's own water and position come only from its
-own sense (the kernel never sends another brigade's water after the start).
+With the shared team (`connect --team shared`) several brigades of one process share a `WorldModel` and merge
+their own KASense into it. Each perception reports current values of what that brigade sees now, so folding
+them in arrival order gives the union of the team's knowledge, newest first; every brigade's own water and
+position come only from its own sense (the kernel never sends another brigade's water after the start).
+With the radio team (the default) each brigade has its own model and folds in what its mates report over the
+radio (`agent.radio`, `merge_report`).
 """
 
 from __future__ import annotations
@@ -479,6 +481,28 @@ class WorldModel:
         if sense.time > self.time:
             self.time = int(sense.time)
         self.merge(sense.updates)
+
+    def merge_report(self, building_id: int, fieryness: int, temperature: int | None, time: int) -> bool:
+        """Fold in a team mate's sighting from its perception of step `time` (heard over the radio).
+
+        Applied only if it is newer than what we know of the building (`last_seen`), so our own perception
+        and later reports win. Returns True if it changed our model.
+        """
+        i = self._bindex.get(int(building_id))
+        if i is None or time <= self.last_seen[i]:
+            return False
+        e = self.entities.get(int(building_id))
+        if e is None:
+            return False
+        self._view = None
+        e.props[_FIERYNESS] = int(fieryness)
+        if temperature is not None:
+            e.props[_TEMPERATURE] = int(temperature)
+        elif not 1 <= int(fieryness) <= 3:
+            e.props[_TEMPERATURE] = 0  # a quiet report without temperature: nothing hot to remember
+        self._sync_building(i, e)
+        self.last_seen[i] = int(time)
+        return True
 
     def mark_seen(self, building_id: int, time: int) -> None:
         """Count a building as perceived at `time` (a brigade standing inside it knows its state)."""

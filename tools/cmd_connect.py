@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="SARSA-update the --qtable during the run and save it (atomically) at the end")
     p.add_argument("--seed", type=int, default=0, help="seed of the exploration RNG (--learn, strategy random)")
     p.add_argument("--record", type=Path, metavar="DIR", help="write each connection as an rcrs-trace/1 file")
+    p.add_argument("--team", choices=("radio", "shared"), default="radio",
+                   help="radio: each brigade keeps its own world and reports fires on the kernel's radio, as in "
+                        "a competition (default); shared: the brigades of this process share one world in memory")
     p.add_argument("--stall-timeout", type=float, default=60.0,
                    help="end the run if the kernel sends nothing for this many seconds (default 60)")
     p.add_argument("--json", action="store_true", help="print the run summary as JSON")
@@ -57,18 +60,23 @@ def run(args: argparse.Namespace) -> int:
     policy, table = _policy(args)
     say = (lambda msg: print(msg, file=sys.stderr)) if not args.json else (lambda msg: None)
     summary = run_brigades_sync(args.host, args.port, args.brigades, policy, record_dir=args.record,
-                                stall_timeout=args.stall_timeout, on_event=say)
+                                stall_timeout=args.stall_timeout, on_event=say, team_mode=args.team)
     saved = None
     if args.learn and table is not None and summary.steps > 0:
         saved = str(table.save(args.qtable))
     if args.json:
         out = summary.to_json()
         out["qtable_saved"] = saved
+        out["team"] = args.team
         print(json.dumps(out, indent=2))
     else:
         print(f"{summary.reason}")
-        print(f"brigades {summary.connected}, steps {summary.steps}, extinguish commands "
+        print(f"brigades {summary.connected} (team {args.team}), steps {summary.steps}, extinguish commands "
               f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, {summary.seconds:.1f} s")
+        radios = [b.radio for b in summary.brigades if b.radio]
+        if radios:
+            print(f"radio: {sum(r['sent'] for r in radios)} reports sent ({sum(r['bytes_sent'] for r in radios)} B), "
+                  f"{sum(r['heard'] for r in radios)} heard, {sum(r['empty'] for r in radios)} emptied by noise")
         if saved:
             print(f"Q-table saved to {saved}")
     return summary.exit_code

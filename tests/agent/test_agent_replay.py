@@ -40,7 +40,9 @@ def test_every_recorded_fire_brigade_trace_replays_without_deviation(brigade_tra
             assert summary.exit_code == 3 and "no brigade connected" in summary.reason
         else:
             assert report.outcome == "completed" and report.steps_served == 300
-            assert sum(report.commands.values()) == 298  # one action for each of steps 3..300
+            actions = {k: v for k, v in report.commands.items() if k not in ("AKSpeak", "AKSubscribe")}
+            assert sum(actions.values()) == 298  # one action for each of steps 3..300
+            assert report.commands["AKSpeak"] == 298 and report.commands["AKSubscribe"] >= 1  # the radio team
             assert summary.exit_code == 0 and summary.connected == 1 and summary.steps == 298
             assert summary.brigades[0].end_reason == "shutdown"
             assert summary.refused == "No more agents"  # `all` asked for a second slot
