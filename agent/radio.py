@@ -87,6 +87,10 @@ def _header(r: FireReport) -> bytes:
                      varint(max(0, r.target))))
 
 
+def _varint_len(v: int) -> int:
+    return max(1, (int(v).bit_length() + 6) // 7)
+
+
 def _entry(previous: int, s: Sighting) -> bytes:
     flag = int(s.fieryness) & _FIERYNESS_MASK
     if s.temperature is not None and s.temperature > 0:
@@ -314,16 +318,17 @@ class Radio:
                        key=lambda b: (self._quiet_turn.get(b, -1), b))
         # Hottest fires first when even they do not all fit.
         burning.sort(key=lambda b: (-(seen[b][1] or 0), b))
-        size = len(_header(head)) + 2  # the count's varint: 2 bytes covers any budget we use
+        header = _header(head)
+        size = len(header) + 2  # the count's varint: 2 bytes covers any budget we use
         chosen: list[Sighting] = []
         for b in (*burning, *changed, *quiet):
             f, t = seen[b]
-            s = Sighting(b, f, t)
-            cost = len(_entry(0, s))  # an absolute id costs at least its delta: an upper bound
+            # An absolute id costs at least its delta: an upper bound of the entry's size.
+            cost = _varint_len(b) + 1 + (_varint_len(t) if t else 0)
             if size + cost > self.budget:
                 continue
             size += cost
-            chosen.append(s)
+            chosen.append(Sighting(b, f, t))
         for s in chosen:
             self._told[s.building] = s.fieryness
             left = self._repeat.get(s.building)
@@ -334,9 +339,13 @@ class Radio:
                     self._repeat[s.building] = left - 1
             if not 1 <= s.fieryness <= 3:
                 self._quiet_turn[s.building] = time
-        payload = encode_report(FireReport(head.position, head.x, head.y, head.water, head.search, head.target,
-                                           tuple(chosen)))
-        return payload
+        chosen.sort(key=lambda s: s.building)
+        out = [header, varint(len(chosen))]
+        previous = 0
+        for s in chosen:
+            out.append(_entry(previous, s))
+            previous = s.building
+        return b"".join(out)
 
 
 def heard_reports(hearing: Iterable[Any], channel: int) -> list[tuple[int, int, FireReport]]:
