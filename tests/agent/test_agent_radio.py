@@ -185,3 +185,94 @@ def test_subscription_is_resent_until_the_channel_is_heard():
     assert [type(c) for c in r.commands(5, _sense(worlds.BRIGADE, 5, {}), None, None)] == [m.AKSpeak]
     t = 5 + RESUBSCRIBE_AFTER + 2  # then silence for longer than RESUBSCRIBE_AFTER
     assert isinstance(r.commands(t, _sense(worlds.BRIGADE, t, {}), None, None)[0], m.AKSubscribe)
+
+
+# ------------------------------------------------------------------------------------------- through the client
+
+
+def _two_brigade_run(cfg, team_mode: str) -> dict[int, list]:
+    """Brigade 900 sees building 106 burning at step 3; 901 (next to 106) sees nothing. At step 4 each hears
+    what both said at step 3, as the kernel would route it. Returns each brigade's commands of step 4."""
+    import asyncio
+
+    from agent.client import run_brigades
+    from agent.decision.strategies import make_strategy
+    from protocol.framing import FrameDecoder, encode_frame
+
+    ents = tuple(worlds.strip_entities()) + (worlds.brigade(worlds.OTHER_BRIGADE, 6, (55000, 5000), 15000),)
+    free = [worlds.BRIGADE, worlds.OTHER_BRIGADE]
+    said: dict[int, list] = {}
+    got: dict[int, list] = {}
+
+    async def main() -> None:
+        step3 = asyncio.Event()
+
+        async def handle(reader, writer):
+            dec = FrameDecoder()
+            pending: list = []
+
+            async def receive():
+                while not pending:
+                    data = await reader.read(1 << 16)
+                    if not data:
+                        raise EOFError
+                    pending.extend(m.decode_message(p) for p in dec.feed(data))
+                return pending.pop(0)
+
+            async def commands_of(t):
+                out = []
+                while True:
+                    c = await receive()
+                    out.append(c)
+                    if isinstance(c, m.ACTION_COMMANDS) and c.time == t:
+                        return out
+
+            try:
+                connect = await receive()
+                me = free.pop(0)
+                writer.write(encode_frame(m.KAConnectOK(request_id=connect.request_id, agent_id=me,
+                                                        entities=ents, config=cfg).encode()))
+                await receive()  # AKAcknowledge
+                fire = (EntityChange(E.BUILDING, 106, (Property.of(P.FIERYNESS, 2),
+                                                       Property.of(P.TEMPERATURE, 500))),)
+                updates = ChangeSet(fire if me == worlds.BRIGADE else ())
+                writer.write(encode_frame(m.KASense(agent_id=me, time=3, updates=updates).encode()))
+                said[me] = [c for c in await commands_of(3) if isinstance(c, m.AKSpeak)]
+                if len(said) == 2:
+                    step3.set()
+                await step3.wait()
+                hearing = tuple(s for v in said.values() for s in v)
+                writer.write(encode_frame(m.KASense(agent_id=me, time=4, updates=ChangeSet(),
+                                                    hearing=hearing).encode()))
+                got[me] = await commands_of(4)
+                writer.write(encode_frame(m.Shutdown().encode()))
+                await writer.drain()
+            finally:
+                writer.close()
+
+        server = await asyncio.start_server(handle, "127.0.0.1", 0)
+        async with server:
+            await run_brigades("127.0.0.1", server.sockets[0].getsockname()[1], 2,
+                               make_strategy("extinguish_nearest_to_me"), stall_timeout=5.0, team_mode=team_mode)
+
+    asyncio.run(main())
+    return got
+
+
+def test_radio_team_sends_a_mate_to_a_fire_it_cannot_see():
+    got = _two_brigade_run(worlds.config(**TEST_COMMS), "radio")
+    action = got[worlds.OTHER_BRIGADE][-1]
+    assert isinstance(action, m.AKExtinguish) and action.target == 106  # heard, and 106 is within its reach
+    speak = [c for c in got[worlds.OTHER_BRIGADE] if isinstance(c, m.AKSpeak)]
+    assert len(speak) == 1 and speak[0].channel == 1 and speak[0].time == 4
+
+
+def test_without_a_radio_channel_the_mate_never_learns_of_the_fire():
+    got = _two_brigade_run(worlds.config(), "radio")
+    assert not any(isinstance(c, (m.AKSpeak, m.AKExtinguish)) for c in got[worlds.OTHER_BRIGADE])
+
+
+def test_shared_team_knows_it_through_the_common_world():
+    got = _two_brigade_run(worlds.config(), "shared")
+    action = got[worlds.OTHER_BRIGADE][-1]
+    assert isinstance(action, m.AKExtinguish) and action.target == 106
