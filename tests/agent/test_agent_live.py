@@ -55,3 +55,13 @@ def test_brigades_fight_fires_on_the_real_kernel(tmp_path):
     put_out = [t for t, f in final.items() if f in (5, 6, 7)]
     print(f"fought {sorted(fought)}, final fieryness {final}, put out {put_out}")
     assert put_out, f"no building our brigades fought was put out: {final}"
+    # The default team talks over the kernel's radio: every brigade heard its mates, nothing unreadable.
+    radios = [b.radio for b in summary.brigades if b.agent_id is not None]
+    assert all(r is not None and r["heard"] > 0 and r["malformed"] == 0 for r in radios), radios
+    # And `firebrigade report` reads the run: the kernel kept our extinguishes, the traces show the talk.
+    from tools.report import report_run
+
+    rep = report_run(tmp_path / "run", traces=tmp_path / "traces")
+    assert 0 < rep.extinguish["total"] <= summary.extinguish_sent
+    assert len(rep.traces) == kernel.brigades
+    assert all(t.speak_sent == summary.steps for t in rep.traces)
