@@ -277,14 +277,15 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
             if spent * 2000.0 > world.config.think_time_ms:
                 log.warning("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t,
                             spent * 1000.0, world.config.think_time_ms)
-            if radio is not None:
-                # Before the action: the kernel may end the step as soon as every agent has acted.
-                for command in radio.commands(t, msg, getattr(brigade, "search_target", None),
-                                              getattr(brigade, "target", None)):
-                    await conn.send(command)
             if action is not None:
                 await conn.send(to_message(action, brigade.id, t))
                 team.account(t, world)
+            if radio is not None:
+                # After the action, whose think-time deadline matters most; the kernel's collector polls every
+                # 100 ms once all have acted, and the think time bounds it, so talk sent now still counts.
+                for command in radio.commands(t, msg, getattr(brigade, "search_target", None),
+                                              getattr(brigade, "target", None)):
+                    await conn.send(command)
         elif isinstance(msg, m.Shutdown):
             raise _End("shutdown", f"kernel shutdown after step {result.last_time}")
         else:

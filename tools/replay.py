@@ -417,7 +417,10 @@ class ReplayKernel:
             rep.add(t, "before-ignoreuntil", f"{kind} at time {t} < kernel.agents.ignoreuntil {f.ignore_until}")
             return
         is_action = isinstance(msg, FIRE_BRIGADE_ACTIONS)
-        if t != step and not (is_action and t < step and actions[t] >= 1):  # a late extra is reported below
+        # Talk right after the action of its step would reach a real kernel within the step's think time;
+        # only this replay has already served the next step by then.
+        after_action = isinstance(msg, COMMUNICATION) and t == step - 1 and actions[t] >= 1
+        if t != step and not (is_action and t < step and actions[t] >= 1) and not after_action:
             rep.add(step, "wrong-time", f"{kind} stamped {t} while step {step} is running")
         if isinstance(msg, COMMUNICATION):
             return

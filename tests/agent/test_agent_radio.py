@@ -190,7 +190,7 @@ def test_subscription_is_resent_until_the_channel_is_heard():
 # ------------------------------------------------------------------------------------------- through the client
 
 
-def _two_brigade_run(cfg, team_mode: str) -> dict[int, list]:
+def _two_brigade_run(cfg, team_mode: str, talks: bool) -> dict[int, list]:
     """Brigade 900 sees building 106 burning at step 3; 901 (next to 106) sees nothing. At step 4 each hears
     what both said at step 3, as the kernel would route it. Returns each brigade's commands of step 4."""
     import asyncio
@@ -220,12 +220,12 @@ def _two_brigade_run(cfg, team_mode: str) -> dict[int, list]:
                 return pending.pop(0)
 
             async def commands_of(t):
+                """The step's commands up to its action, and its report (sent after the action) if any."""
                 out = []
-                while True:
-                    c = await receive()
-                    out.append(c)
-                    if isinstance(c, m.ACTION_COMMANDS) and c.time == t:
-                        return out
+                while not any(isinstance(c, m.ACTION_COMMANDS) and c.time == t for c in out) or \
+                        (talks and not any(isinstance(c, m.AKSpeak) and c.time == t for c in out)):
+                    out.append(await receive())
+                return out
 
             try:
                 connect = await receive()
@@ -260,19 +260,19 @@ def _two_brigade_run(cfg, team_mode: str) -> dict[int, list]:
 
 
 def test_radio_team_sends_a_mate_to_a_fire_it_cannot_see():
-    got = _two_brigade_run(worlds.config(**TEST_COMMS), "radio")
-    action = got[worlds.OTHER_BRIGADE][-1]
+    got = _two_brigade_run(worlds.config(**TEST_COMMS), "radio", talks=True)
+    (action,) = [c for c in got[worlds.OTHER_BRIGADE] if isinstance(c, m.ACTION_COMMANDS)]
     assert isinstance(action, m.AKExtinguish) and action.target == 106  # heard, and 106 is within its reach
     speak = [c for c in got[worlds.OTHER_BRIGADE] if isinstance(c, m.AKSpeak)]
     assert len(speak) == 1 and speak[0].channel == 1 and speak[0].time == 4
 
 
 def test_without_a_radio_channel_the_mate_never_learns_of_the_fire():
-    got = _two_brigade_run(worlds.config(), "radio")
+    got = _two_brigade_run(worlds.config(), "radio", talks=False)
     assert not any(isinstance(c, (m.AKSpeak, m.AKExtinguish)) for c in got[worlds.OTHER_BRIGADE])
 
 
 def test_shared_team_knows_it_through_the_common_world():
-    got = _two_brigade_run(worlds.config(), "shared")
+    got = _two_brigade_run(worlds.config(), "shared", talks=False)
     action = got[worlds.OTHER_BRIGADE][-1]
     assert isinstance(action, m.AKExtinguish) and action.target == 106
