@@ -240,12 +240,25 @@ class Report:
     shots: list[tuple[int, int, int, int]] = field(default_factory=list, repr=False)  # (step, b, brigade, w)
     game: GameLog | None = field(default=None, repr=False)
 
+    def per_building(self) -> dict[str, dict[str, Any]]:
+        """For every building that burned: its first fire's start and cause, how often it burned, its end."""
+        out: dict[str, dict[str, Any]] = {}
+        for e in self.episodes:
+            b = out.setdefault(str(e.building), {"first_start": e.start, "first_cause": e.cause, "fires": 0,
+                                                 "first_seen_after": e.seen_after,
+                                                 "first_water_after": e.water_after})
+            b["fires"] += 1
+            b["outcome"] = e.outcome  # of its last fire
+            b["end_code"] = e.end_code
+        return out
+
     def to_json(self) -> dict[str, Any]:
         return {
             "source": self.source, "steps": self.steps, "buildings": self.buildings,
             "inflammable": self.inflammable, "brigades": self.brigades, "building_term": self.building_term,
             "final_score": self.final_score, "final_counts": self.final_counts, "headline": self.headline,
-            "episodes": [e.to_json() for e in self.episodes], "ignition_flags": self.ignition_flags,
+            "episodes": [e.to_json() for e in self.episodes], "buildings_that_burned": self.per_building(),
+            "ignition_flags": self.ignition_flags,
             "budget": {"brigade_steps": self.budget_steps, "counts": self.budget, **self.budget_extra},
             "extinguish": self.extinguish, "water": self.water,
             "fire_steps": {"total": self.fire_steps, "unseen_by_every_brigade": self.fire_steps_unseen},
@@ -691,8 +704,11 @@ def draw(rep: Report, path: Path) -> Path:
         i = game.index_of(e.building)
         if e.cause != "spread" and i in row:
             ax_fire.plot(e.start, row[i], "*" if e.cause == "initial" else "o", color="blue", markersize=5)
-    ax_fire.set_yticks(range(len(burnt)))
-    ax_fire.set_yticklabels([str(int(game.building_ids[i])) for i in burnt], fontsize=6)
+    if len(burnt) <= 60:
+        ax_fire.set_yticks(range(len(burnt)))
+        ax_fire.set_yticklabels([str(int(game.building_ids[i])) for i in burnt], fontsize=6)
+    else:  # a big city: ids would overlap
+        ax_fire.set_ylabel(f"{len(burnt)} buildings that burned, by first ignition")
     ax_fire.set_title("fires: orange burning and seen, red burning unseen by every brigade, | accepted water, "
                       "o/* random/initial ignition, dark line burnt out", fontsize=8)
 
@@ -710,7 +726,8 @@ def draw(rep: Report, path: Path) -> Path:
     ax_budget.set_ylabel("brigade-steps / 10 steps")
     ax_budget.legend(fontsize=6, ncol=3, loc="upper left", bbox_to_anchor=(0, -0.25))
     h = rep.headline
+    med = h["median_ignition_to_first_seen"]
     fig.suptitle(f"{rep.source}: √B {rep.building_term}, extinguish at non-burning targets "
-                 f"{h['extinguish_non_burning_pct']}%, median ignition→seen {h['median_ignition_to_first_seen']}",
-                 fontsize=10)
+                 f"{h['extinguish_non_burning_pct']}%, median ignition→seen "
+                 f"{'never' if med is None else f'{med:g} steps'}", fontsize=10)
     return save_figure(fig, path)

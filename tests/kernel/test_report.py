@@ -291,3 +291,10 @@ def test_cli_text_and_png(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "extinguish commands at non-burning targets: 15.0% (3 of 20)" in out
     assert "958@57" in out and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_per_building_summary(rep):
+    per = rep.per_building()
+    assert per["947"] == {"first_start": 80, "first_cause": "random", "fires": 2, "first_seen_after": 1,
+                          "first_water_after": 1, "outcome": "burnt out", "end_code": 8}
+    assert set(per) == {str(e.building) for e in rep.episodes}
