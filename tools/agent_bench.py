@@ -1,7 +1,9 @@
 """Measurements behind `firebrigade bench agent`: the live agent's per-step cost and its world-build time.
 
 Per step, what the client does with one KASense: decode it, merge it into the world, build the FireView and
-decide (tactics + strategy), encode the command. Beside it, the bare protobuf parse of the same payload
+decide (tactics + strategy), encode the command. The radio team's extra work is timed apart (`radio_p50_ms`):
+fold a mate's report into the world (the brigade's own report of the step before, as if a mate had sent it)
+and build and encode this step's report. Beside it, the bare protobuf parse of the same payload
 (`MessageProto.FromString`), measured in the same run, so the ratio means something on any machine.
 
 There is no recorded Sakae trace, so a Sakae KAConnectOK is synthesised from the GML map (via
@@ -21,10 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from agent.brigade import Brigade, to_message
+from agent.radio import Radio
 from agent.world import WorldModel
 from protocol import schema
 from protocol.entities import Config, Edge, Entity, Property
-from protocol.messages import KAConnectOK, KASense, decode_message, encode_message
+from protocol.messages import AKSpeak, KAConnectOK, KASense, decode_message, encode_message
 from protocol.trace import read_trace
 from protocol.urn import EntityURN as E
 from protocol.urn import PropertyURN as P
@@ -38,6 +41,7 @@ class StepTiming:
     p95_ms: float
     bare_p50_ms: float
     bare_p95_ms: float
+    radio_p50_ms: float | None = None  # the radio team's extra per step (None: the trace's world has no radio)
 
     @property
     def ratio_p50(self) -> float:
@@ -46,7 +50,7 @@ class StepTiming:
     def to_json(self) -> dict:
         return {"trace": self.trace, "steps": self.steps, "p50_ms": self.p50_ms, "p95_ms": self.p95_ms,
                 "bare_parse_p50_ms": self.bare_p50_ms, "bare_parse_p95_ms": self.bare_p95_ms,
-                "ratio_p50": self.ratio_p50}
+                "ratio_p50": self.ratio_p50, "radio_p50_ms": self.radio_p50_ms}
 
 
 @dataclass
@@ -104,6 +108,7 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
     parse = schema.MessageProto.FromString
     agent: list[float] = []
     bare: list[float] = []
+    talk: list[float] = []
     clock = time.perf_counter
     gc_was = gc.isenabled()
     gc.disable()  # measure the work, not the collector's timing luck
@@ -111,6 +116,8 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
         for _ in range(passes):
             world = WorldModel.from_connect_ok(ok)
             brigade = Brigade(ok.agent_id, world, make_policy())
+            radio = Radio.for_world(ok.agent_id, world)
+            mate_says: AKSpeak | None = None
             for payload in senses:
                 t0 = clock()
                 parse(payload)
@@ -123,13 +130,27 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
                 t2 = clock()
                 bare.append(t1 - t0)
                 agent.append(t2 - t1)
+                if radio is not None:
+                    t2 = clock()
+                    if mate_says is not None:
+                        radio.hear(KASense(agent_id=brigade.id, time=sense.time, updates=sense.updates,
+                                           hearing=(mate_says,)))
+                    said = [encode_message(c) for c in radio.commands(sense.time, sense, brigade.search_target,
+                                                                      brigade.target)]
+                    t3 = clock()
+                    talk.append(t3 - t2)
+                    if said:
+                        own = decode_message(said[-1])
+                        mate_says = AKSpeak(agent_id=brigade.id + 1, time=own.time, channel=own.channel,
+                                            message=own.message)
     finally:
         if gc_was:
             gc.enable()
     a = np.asarray(agent) * 1000.0
     b = np.asarray(bare) * 1000.0
     return StepTiming(path.name, len(senses), float(np.percentile(a, 50)), float(np.percentile(a, 95)),
-                      float(np.percentile(b, 50)), float(np.percentile(b, 95)))
+                      float(np.percentile(b, 50)), float(np.percentile(b, 95)),
+                      float(np.percentile(np.asarray(talk) * 1000.0, 50)) if talk else None)
 
 
 def time_world_build(name: str, ok_payload: bytes, repeats: int = 5) -> BuildTiming:

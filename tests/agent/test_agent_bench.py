@@ -19,6 +19,7 @@ def test_bench_agent_json(traces_dir, capsys):
     assert names == {"test-firebrigade-1.jsonl.gz", "testfire-firebrigade-1.jsonl.gz"}
     for s in out["steps"]:
         assert s["steps"] == 300 and 0 < s["bare_parse_p50_ms"] < s["p50_ms"] <= s["p95_ms"]
+        assert s["radio_p50_ms"] > 0  # the recorded test map has radio channels: the radio team's extra
     assert all(b["entities"] == 98 for b in out["world_builds"])
 
 
