@@ -233,6 +233,7 @@ class Report:
     fire_steps_unseen: int
     headline: dict[str, Any]
     traces: list[TraceSummary] = field(default_factory=list)
+    radio: dict[str, Any] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     # per-step matrices for the figure (not in the JSON)
     categories: np.ndarray | None = field(default=None, repr=False)  # (T+1, k) index into BUDGET, -1 none
@@ -262,7 +263,7 @@ class Report:
             "budget": {"brigade_steps": self.budget_steps, "counts": self.budget, **self.budget_extra},
             "extinguish": self.extinguish, "water": self.water,
             "fire_steps": {"total": self.fire_steps, "unseen_by_every_brigade": self.fire_steps_unseen},
-            "traces": [t.to_json() for t in self.traces], "notes": self.notes,
+            "radio": self.radio, "traces": [t.to_json() for t in self.traces], "notes": self.notes,
         }
 
 
@@ -490,6 +491,7 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
     }
 
     final = fier[T]
+    radio = _radio_summary(game)
     counts = {"burning": int(((final >= 1) & (final <= 3)).sum()), "put_out": int(((final >= 4) & (final <= 7)).sum()),
               "burnt_out": int((final == BURNT_OUT).sum()), "never_burnt": int((final == 0).sum())}
     return Report(
@@ -500,8 +502,38 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
                                              (water["on_burning"] + water["on_non_burning"]), 1)
                                        if water["on_burning"] + water["on_non_burning"] else None)},
         fire_steps=fire_steps, fire_steps_unseen=unseen, headline=headline, traces=list(traces or []),
-        notes=notes, categories=categories, seen_any=seen_any, shots=shots, game=game,
+        radio=radio, notes=notes, categories=categories, seen_any=seen_any, shots=shots, game=game,
     )
+
+
+def _radio_summary(game: GameLog) -> dict[str, Any]:
+    """The brigades' talk as the kernel kept it and as their mates heard it (from the log alone)."""
+    from protocol import messages as m
+
+    brigades = set(game.brigade_ids)
+    sent = 0
+    sent_bytes = 0
+    peak = 0  # most bytes our brigades put on one channel in one step
+    for t in range(len(game.speaks)):
+        per_channel: dict[int, int] = {}
+        for msgs in game.speaks[t].values():
+            for msg in msgs:
+                if isinstance(msg, m.AKSpeak):
+                    sent += 1
+                    sent_bytes += len(msg.message)
+                    per_channel[msg.channel] = per_channel.get(msg.channel, 0) + len(msg.message)
+        peak = max([peak, *per_channel.values()])
+    heard = empty = 0
+    for t in range(len(game.hearing)):
+        for me, msgs in game.hearing[t].items():
+            for sender, _channel, size in msgs:
+                if sender in brigades and sender != me:
+                    heard += size > 0
+                    empty += size == 0
+    mates = max(0, len(brigades) - 1)
+    return {"reports_sent": sent, "bytes_sent": sent_bytes, "peak_channel_bytes_per_step": peak,
+            "heard_by_mates": heard, "heard_empty": empty,
+            "delivered_pct": round(100.0 * heard / (sent * mates), 1) if sent and mates else None}
 
 
 # ------------------------------------------------------------------------------------------ run dirs
@@ -609,6 +641,12 @@ def format_text(rep: Report, *, all_episodes: bool = False) -> str:
                  f"{rep.extinguish['from_inside_refuge']} sent from inside a refuge")
     share = 100.0 * rep.fire_steps_unseen / rep.fire_steps if rep.fire_steps else 0.0
     lines.append(f"fire-steps no brigade saw: {rep.fire_steps_unseen} of {rep.fire_steps} ({share:.0f}%)")
+    r = rep.radio
+    if r.get("reports_sent"):
+        lines.append(f"radio: {r['reports_sent']} reports kept by the kernel ({r['bytes_sent']} B, at most "
+                     f"{r['peak_channel_bytes_per_step']} B on a channel in one step); mates heard "
+                     f"{r['heard_by_mates']} ({r['delivered_pct']}% of what could be heard), "
+                     f"{r['heard_empty']} emptied by noise")
     if rep.traces:
         lines.append("")
         lines.append("brigade traces:")

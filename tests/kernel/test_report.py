@@ -151,6 +151,7 @@ def _tiny(steps: int = 6) -> GameLog:
         water=np.full((T + 1, k), 15000, dtype=np.int64), position=np.full((T + 1, k), 21, dtype=np.int64),
         brigade_xy=np.zeros((T + 1, k, 2)), hp=np.full((T + 1, k), 10000), buriedness=np.zeros((T + 1, k)),
         ignition_flags=[], seen=[{} for _ in range(T + 2)], heard=np.zeros((T + 2, k), dtype=np.int64),
+        hearing=[{} for _ in range(T + 2)],
         actions=[{} for _ in range(T + 2)], speaks=[{} for _ in range(T + 2)],
     )
     for t in range(1, T + 2):
@@ -298,3 +299,16 @@ def test_per_building_summary(rep):
     assert per["947"] == {"first_start": 80, "first_cause": "random", "fires": 2, "first_seen_after": 1,
                           "first_water_after": 1, "outcome": "burnt out", "end_code": 8}
     assert set(per) == {str(e.building) for e in rep.episodes}
+
+
+def test_radio_summary_from_the_log():
+    g = _tiny(3)
+    for t in (1, 2):
+        g.speaks[t] = {1: [m.AKSpeak(agent_id=1, time=t, channel=1, message=b"x" * 20)],
+                       2: [m.AKSpeak(agent_id=2, time=t, channel=1, message=b"y" * 30)]}
+    # Step 2 hears step 1's talk: brigade 1 hears 2 (and itself), 2 hears 1 emptied by the noise.
+    g.hearing[2] = {1: [(1, 1, 20), (2, 1, 30)], 2: [(1, 1, 0), (2, 1, 30)]}
+    g.hearing[3] = {1: [(2, 1, 30)], 2: [(1, 1, 20), (5, 0, 4)]}  # a civilian's voice does not count
+    r = analyse(g, source="tiny").radio
+    assert (r["reports_sent"], r["bytes_sent"], r["peak_channel_bytes_per_step"]) == (4, 100, 50)
+    assert (r["heard_by_mates"], r["heard_empty"], r["delivered_pct"]) == (3, 1, 75.0)

@@ -156,6 +156,7 @@ class GameLog:
     ignition_flags: list[tuple[int, int]]  # (step of the update that set IGNITION, building id)
     seen: list[dict[int, dict[int, int]]]  # [t][brigade id] -> {building index: perceived fieryness}
     heard: np.ndarray  # (T+1, k) messages each brigade heard in its perception of step t
+    hearing: list[dict[int, list[tuple[int, int, int]]]]  # [t][brigade] -> (sender, channel, bytes) heard
     actions: list[dict[int, Any]]  # [t][brigade id] -> the action command the kernel kept
     speaks: list[dict[int, list[Any]]]  # [t][brigade id] -> AKSpeak/AKSay/AKTell/AKSubscribe kept
 
@@ -299,6 +300,7 @@ def read_game(path: Path) -> GameLog:
 
     seen: list[dict[int, dict[int, int]]] = [{} for _ in range(steps + 2)]
     heard = np.zeros((steps + 2, k), dtype=np.int64)
+    hearing: list[dict[int, list[tuple[int, int, int]]]] = [{} for _ in range(steps + 2)]
     for time, agent, payload in perceptions:
         j = bindex.get(agent)
         if j is None or time > steps + 1:
@@ -315,6 +317,13 @@ def read_game(path: Path) -> GameLog:
                             got[i] = int(v)
             elif f == 4:
                 heard[time, j] += 1
+                try:
+                    said = m.decode_message(payload[s:e])
+                except DecodeError:
+                    continue
+                if isinstance(said, m.AKSpeak):
+                    hearing[time].setdefault(agent, []).append((int(said.agent_id), int(said.channel),
+                                                                len(said.message)))
         seen[time][agent] = got
 
     actions: list[dict[int, Any]] = [{} for _ in range(steps + 2)]
@@ -353,5 +362,6 @@ def read_game(path: Path) -> GameLog:
         gas_station_ids=tuple(int(b.id) for b in buildings if b.urn == EntityURN.GAS_STATION),
         brigade_ids=tuple(brigades),
         fieryness=fier, temperature=temp, water=water, position=pos, brigade_xy=bxy, hp=hp,
-        buriedness=buried, ignition_flags=flags, seen=seen, heard=heard, actions=actions, speaks=speaks,
+        buriedness=buried, ignition_flags=flags, seen=seen, heard=heard, hearing=hearing, actions=actions,
+        speaks=speaks,
     )
