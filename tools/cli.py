@@ -8,8 +8,11 @@ for every command it provides, so adding a command never means editing this file
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import pkgutil
+import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,17 +27,62 @@ class UsageError(Exception):
     """Raised by a command for bad user input; printed as one line, exit code 2."""
 
 
-def load_qtable(path):  # noqa: ANN001, ANN201 - a path; returns agent.decision.qtable.QTable
-    """A Q-table named on the command line; a missing or damaged file is a UsageError naming it and the fault."""
+def load_qtable(path, profile=None):  # noqa: ANN001, ANN201 - a path; returns agent.decision.qtable.QTable
+    """A Q-table named on the command line; a missing or damaged file is a UsageError naming it and the fault.
+
+    With `profile` (the world it is about to play in), a table trained in another world gets a warning."""
     from agent.decision.qtable import (  # here, not at the top: `firebrigade --help` stays fast
         QTable,
         QTableError,
     )
 
     try:
-        return QTable.load(path)
+        table = QTable.load(path)
     except QTableError as exc:  # QTable.load reports every OSError as a QTableError too
         raise UsageError(str(exc)) from None
+    if profile is not None:
+        from sim_lite.world_profile import check_played_in
+
+        check_played_in(table.world_profile, profile, f"Q-table {path}")
+    return table
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """While the block runs, SIGTERM (`kill`) is handled like Ctrl-C: a KeyboardInterrupt the command turns
+    into "interrupted; what was kept where" instead of dying with nothing said."""
+    def interrupt(signum, frame):  # noqa: ANN001, ARG001 - the signal module's handler signature
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def interruptible(run: Run) -> Run:
+    """`run` with SIGTERM handled like Ctrl-C (`terminate_as_interrupt`), for commands that keep a checkpoint."""
+    def wrapped(args: argparse.Namespace) -> int | None:
+        with terminate_as_interrupt():
+            return run(args)
+
+    return wrapped
+
+
+def port_number(text: str) -> int:
+    """argparse type of every `--port` option: a TCP port 0..65535 (0: any free port where that makes sense)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port number, got {text!r}") from None
+    if not 0 <= n <= 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is 0..65535, got {n}")
+    return n
 
 
 def brigade_count(text: str) -> int | str:
@@ -50,6 +98,13 @@ def brigade_count(text: str) -> int | str:
     return n
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad options are one line on stderr (what was wrong, and where to look), exit code 2."""
+
+    def error(self, message: str):  # noqa: ANN201 - argparse's signature
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 @dataclass
 class _Group:
     parser: argparse.ArgumentParser
@@ -59,11 +114,12 @@ class _Group:
 
 class CommandLine:
     def __init__(self) -> None:
-        self.parser = argparse.ArgumentParser(
+        self.parser = _Parser(
             prog="firebrigade",
             description="Learning fire brigade for the RoboCup Rescue Simulation server.",
         )
-        self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND"))
+        self._root = _Group(self.parser, self.parser.add_subparsers(dest="command", metavar="COMMAND",
+                                                                     parser_class=_Parser))
         self._flag_aliases: list[tuple[str, str, str]] = []
 
     def command(self, name: str, *, help: str, add_arguments: AddArguments | None, run: Run) -> None:
@@ -73,7 +129,8 @@ class CommandLine:
         for g in groups:
             if g not in node.children:
                 p = node.sub.add_parser(g, help=f"{g} commands")
-                node.children[g] = _Group(p, p.add_subparsers(dest=f"{g}_command", metavar="COMMAND"))
+                node.children[g] = _Group(p, p.add_subparsers(dest=f"{g}_command", metavar="COMMAND",
+                                                              parser_class=_Parser))
             node = node.children[g]
         p = node.sub.add_parser(leaf, help=help, description=help)
         if add_arguments is not None:
@@ -126,6 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("firebrigade: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `firebrigade ... | head`: the reader left; nothing to report
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - so the interpreter's final flush stays quiet
+        except OSError:
+            pass
+        return 141
     return int(code or 0)
 
 

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.cli import UsageError
+from sim_lite.world_profile import KERNEL_PROFILES
+from tools.cli import UsageError, port_number
 
 KERNEL_HELP = ("Start an rcrs-server kernel (fire-era profile) headless with all simulators and the sample "
                "civilians, print the agent port, follow the run and report the legacy score.")
@@ -25,10 +26,11 @@ def _add_kernel_arguments(p: argparse.ArgumentParser) -> None:
                    help="built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME")
     p.add_argument("--map", required=True, help="map name under RCRS_HOME/maps, or a map directory (map/ + config/)")
     p.add_argument("--scenario", help="scenario.xml to run (default: our shipped fire scenario for the map)")
-    p.add_argument("--profile", choices=("fire-era", "head"), default="fire-era",
-                   help="fire-era: legacy score, ignitions, fast steps (default); head: the map's config as shipped")
+    p.add_argument("--profile", choices=KERNEL_PROFILES, default="fire-era",
+                   help="world profile (the one FireEnv(profile=...) reads): fire-era: legacy score, ignitions, "
+                        "fast steps (default); head: the map's config as shipped")
     p.add_argument("--think-time", type=int, metavar="MS", help="longest agent think time per step (ms)")
-    p.add_argument("--port", type=int, help="agent port (default: a free even port with port+1 free)")
+    p.add_argument("--port", type=port_number, help="agent port (default: a free even port with port+1 free)")
     p.add_argument("--timesteps", type=int, default=300, help="steps to run (default 300)")
     p.add_argument("--run-dir", help="where config, scenario and logs go (default: a new temporary directory)")
     p.add_argument("--seed", type=int, help="the kernel's random.seed (ignitions, GIS floors/codes)")
@@ -137,13 +139,21 @@ def _add_scenario_arguments(p: argparse.ArgumentParser) -> None:
 def _run_scenario(args: argparse.Namespace) -> int:
     from dataclasses import asdict, replace
 
+    from sim_lite.gml import MapError, resolve_map_files
+    from tools.datapaths import DataNotFoundError, find_map
     from tools.kernel import KernelError
     from tools.kernel.gmlmap import read_map_areas
     from tools.kernel.scenario import check_scenario, generate_fire_scenario, write_scenario
     from tools.kernel.scenarios import spec_for
 
     path = Path(args.map)
-    gml = path if path.suffix == ".gml" else path / "map" / "map.gml"
+    if path.suffix == ".gml":
+        gml = path
+    else:  # a map directory or a map name (the shipped maps hold map.gml.xz)
+        try:
+            gml, _ = resolve_map_files(find_map(args.map))
+        except (DataNotFoundError, MapError) as exc:
+            raise UsageError(f"--map: {exc}") from None
     name = (gml.parent.parent if gml.parent.name == "map" else gml.parent).name
     try:
         areas = read_map_areas(gml)

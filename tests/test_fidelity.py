@@ -1,0 +1,143 @@
+"""`firebrigade fidelity episodes`: figures of both worlds per checkpoint, ranges, saved kernel results."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tools import fidelity as fd
+from tools.cli import main
+
+DATA = Path(__file__).parent / "kernel" / "data"
+
+
+def series(values: dict[str, list[float]]) -> fd.Series:
+    return fd.Series(**{m: np.asarray(values[m], dtype=np.float64) for m in fd.METRICS})
+
+
+def test_kernel_figures_from_the_recorded_fire_era_game_log() -> None:
+    s = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
+    logged = json.loads((DATA / "test-fire-era-300.scores.json").read_text())["scores"]
+    assert s.steps == 300 == len(logged)
+    assert np.all(np.diff(s.extinguish) >= 0) and np.all(np.diff(s.water) >= 0)  # cumulative
+    assert s.water[-1] == 3000 * s.extinguish[-1]  # every command poured a full 3000, none were refused
+    assert np.all(np.diff(s.burnt_out) >= 0) and s.burnt_out[-1] > 0
+    assert 0 < s.sqrt_b[-1] < s.sqrt_b[0] <= 1
+
+
+def test_ranges_and_which_kernel_values_fall_inside() -> None:
+    steps = 300
+    sims = [series({"sqrt_b": [0.5 + 0.01 * k] * steps, "burnt_out": [k] * steps, "on_fire": [1] * steps,
+                    "extinguish": [0] * steps, "water": [0] * steps}) for k in range(11)]
+    kernel = [series({"sqrt_b": [0.52] * steps, "burnt_out": [3] * steps, "on_fire": [1] * steps,
+                      "extinguish": [0] * steps, "water": [0] * steps}),
+              series({"sqrt_b": [0.9] * steps, "burnt_out": [3] * steps, "on_fire": [1] * steps,
+                      "extinguish": [0] * steps, "water": [0] * steps})]
+    report = fd.report_json(sims, kernel, steps, {"map": "m"}, [1, 2])
+    last = report["checkpoints"][-1]
+    assert last["step"] == 300 and last["sqrt_b"]["sim_range"] == pytest.approx([0.51, 0.59])
+    assert last["sqrt_b"]["inside"] == [True, False] and last["burnt_out"]["inside"] == [True, True]
+    assert report["final_inside"]["count"] == 1 and report["final_inside"]["of"] == 2
+    assert report["sim"]["final"]["burnt_out"] == list(range(11))
+    assert report["kernel"]["final"]["sqrt_b"] == [0.52, 0.9]
+    # Saved kernel runs come back with the same checkpoint figures.
+    runs, seeds = fd.kernel_runs_from_json(json.loads(json.dumps(report)), "saved.json")
+    assert seeds == [1, 2] and [r.checkpoints() for r in runs] == report["kernel"]["runs"]
+    assert [r.at(300)["sqrt_b"] for r in runs] == [0.52, 0.9]
+
+
+def test_a_file_without_kernel_runs_is_one_clear_error(tmp_path, capsys, maps_dir) -> None:
+    bad = tmp_path / "x.json"
+    bad.write_text('{"sim": {}}')
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--kernel-results", str(bad)])
+    err = capsys.readouterr().err
+    assert code != 0 and "not a fidelity --json result with kernel runs" in err and "Traceback" not in err
+
+
+def test_sim_lite_side_end_to_end_with_saved_kernel_results(tmp_path, capsys, maps_dir) -> None:
+    """sim_lite on the test map's fire scenario, against kernel runs read back from a file."""
+    first = tmp_path / "first.json"
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "extinguish_nearest_to_me",
+                 "--seeds", "2", "--steps", "30", "--json", "--json-file", str(first)])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [c["step"] for c in out["checkpoints"]] == [25]
+    assert len(out["sim"]["final"]["sqrt_b"]) == 2 and out["kernel"]["final"]["sqrt_b"] == []
+    # Pretend seed 0's run happened twice on the kernel: against seed 0 alone (a range of one value) both lie
+    # inside it.
+    run0 = out["sim"]["runs"][0]
+    out["kernel"] = {"seeds": [1, 2], "runs": [run0, run0]}
+    saved = tmp_path / "kernel.json"
+    saved.write_text(json.dumps(out))
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "extinguish_nearest_to_me",
+                 "--seeds", "1", "--steps", "30", "--kernel-results", str(saved)])
+    text = capsys.readouterr().out
+    assert code == 0 and "| 25 |" in text and "kernel seeds [1, 2]" in text
+    assert "both inside sim_lite's range in 2 of 2 kernel runs" in text
+
+
+class _FakeKernel:
+    """Stands in for `tools.kernel.launch`: records the calls, each run's game log is the recorded one."""
+
+    def __init__(self) -> None:
+        self.calls: list[dict] = []
+        self.port = 40010
+
+    def __call__(self, rcrs_home, map_dir, **kwargs):  # noqa: ANN001, ANN204
+        self.calls.append(kwargs)
+        return self
+
+    def __enter__(self):  # noqa: ANN204
+        return self
+
+    def __exit__(self, *exc) -> None:  # noqa: ANN002
+        return None
+
+    def wait(self, timeout: float):  # noqa: ANN201
+        from types import SimpleNamespace
+
+        return SimpleNamespace(game_log=str(DATA / "test-fire-era-300.log.xz"))
+
+
+def test_live_kernel_runs_one_per_seed_and_a_lost_run_is_played_again(monkeypatch, tmp_path, capsys,
+                                                                      maps_dir) -> None:
+    from types import SimpleNamespace
+
+    from agent import client
+    from tools import kernel
+
+    fake = _FakeKernel()
+    outcomes = iter([1, 0, 0])  # the first run's brigades end badly (exit code 1), then all is well
+
+    def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
+        return SimpleNamespace(connected=4, exit_code=next(outcomes), reason="reset (send failed)")
+
+    monkeypatch.setattr(kernel, "launch", fake)
+    monkeypatch.setattr(client, "run_brigades_sync", brigades)
+    home = tmp_path / "rcrs"
+    home.mkdir()
+    code = main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3-4", "--run-dir", str(tmp_path),
+                 "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [c["seed"] for c in fake.calls] == [3, 3, 4]
+    assert [Path(c["run_dir"]).name for c in fake.calls] == ["seed3", "seed3-try2", "seed4"]
+    assert all(c["profile"] == "fire-era" and c["timesteps"] == 30 for c in fake.calls)
+    recorded = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
+    assert out["kernel"]["seeds"] == [3, 4]
+    assert out["kernel"]["final"]["sqrt_b"] == [recorded.at(30)["sqrt_b"]] * 2
+
+
+def test_sim_lite_draws_floors_and_codes_per_seed_as_the_kernels_gis(maps_dir) -> None:
+    test = maps_dir / "test"
+    fixed = fd.sim_env(test, None, "fire-era", 10)
+    a, b, a2 = (fd.sim_env(test, None, "fire-era", 10, gis_seed=s).city for s in (0, 1, 0))
+    assert set(fixed.city.floors.tolist()) == {1}  # the GML's
+    assert np.array_equal(a.floors, a2.floors) and np.array_equal(a.code, a2.code)  # reproducible
+    assert not np.array_equal(a.floors, b.floors)
+    assert set(a.floors.tolist()) | set(b.floors.tolist()) == {1, 2, 3}  # gis.cfg: floors 1-3
