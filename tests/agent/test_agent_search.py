@@ -1,36 +1,30 @@
-"""Search: with no fire known a brigade walks toward buildings not seen recently, spread apart from its mates."""
+"""Finding fires: line of sight as the kernel computes it, and a patrol that keeps every building recently seen."""
 
 from __future__ import annotations
 
 import fb_worlds as worlds
 import numpy as np
+from fb_worlds import sense
 
-from agent.brigade import SEARCH_REVISIT_AFTER, Brigade, Extinguish, Move, Rest
+from agent.brigade import Brigade, Extinguish, Move, Rest
 from agent.decision.strategies import make_strategy
+from agent.sight import Walls, visible_areas
+from agent.tactics import TRAVEL_MM_PER_STEP
 from agent.world import NEVER_SEEN, WorldModel
 from protocol.entities import ChangeSet, EntityChange, Property
 from protocol.messages import KAConnectOK, KASense, decode_message
 from protocol.trace import read_trace
+from protocol.urn import BUILDING_TYPES
 from protocol.urn import EntityURN as E
 from protocol.urn import PropertyURN as P
 
-SIGHT_MM = 30000.0  # the kernel's line of sight on the test map, roughly
+_BUILDINGS = {int(t) for t in BUILDING_TYPES}
 
 
-def sense(world: WorldModel, time: int, seen: dict[int, int] | None = None, me: tuple[int, int] | None = None) -> None:
-    """Fold in a KASense at `time`: buildings `seen` (id -> fieryness) and optionally (brigade, area)."""
-    changes = [EntityChange(E.BUILDING, b, (Property.of(P.FIERYNESS, f), Property.of(P.TEMPERATURE, 20)))
-               for b, f in (seen or {}).items()]
-    if me is not None:
-        x, y = world.centre_of(me[1])
-        changes.append(EntityChange(E.FIRE_BRIGADE, me[0], (
-            Property.of(P.POSITION, me[1]), Property.of(P.X, int(x)), Property.of(P.Y, int(y)))))
-    world.merge_sense(KASense(agent_id=worlds.BRIGADE, time=time, updates=ChangeSet(changes=tuple(changes))))
-
-
-def assert_valid_move(world: WorldModel, action: Move, position: int) -> None:
-    assert action.path[0] == position and len(action.path) >= 2
-    assert all(world.graph.connected(a, b) for a, b in zip(action.path, action.path[1:], strict=False))
+def load(traces_dir, name: str) -> tuple[WorldModel, KAConnectOK, list]:
+    msgs = [decode_message(f.payload) for f in read_trace(traces_dir / name).frames if f.dir == "to_agent"]
+    ok = next(m for m in msgs if isinstance(m, KAConnectOK))
+    return WorldModel.from_connect_ok(ok), ok, [m for m in msgs if isinstance(m, KASense)]
 
 
 def test_last_seen_counts_only_perceived_buildings():
@@ -42,132 +36,113 @@ def test_last_seen_counts_only_perceived_buildings():
     assert w.last_seen[w.static.index_of[106]] == NEVER_SEEN
 
 
-def test_searches_nearest_unseen_building_then_rests_when_all_seen_recently():
-    w = worlds.strip_world()
-    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
-    sense(w, 3)
-    assert b.decide(3) == Move((1, 101), reason="search 101")
-    sense(w, 4, {101: 0})  # 101 seen: head for the other reachable building
-    a = b.decide(4)
-    assert a == Move((1, 2, 3, 4, 5, 6, 106), reason="search 106")
-    sense(w, 5, {106: 0})
-    # Everything reachable seen just now (300 has walls only, the refuge cannot burn): truly nothing to do.
-    assert b.decide(5) == Rest("nothing reachable to search")
-    assert b.decide(4 + SEARCH_REVISIT_AFTER) == Rest("nothing reachable to search")
-    assert b.decide(5 + SEARCH_REVISIT_AFTER) == Move((1, 101), reason="search 101")  # 101 is stale again
+def test_line_of_sight_predicts_every_recorded_perception(traces_dir):
+    """From the brigade's reported X, Y the rays see exactly the buildings the kernel reported."""
+    checked = 0
+    for name in ("test-firebrigade-1.jsonl.gz", "testfire-firebrigade-1.jsonl.gz"):
+        w, ok, senses = load(traces_dir, name)
+        ids = [int(a) for a in w.graph.ids]
+        is_building = [w.entities[a].urn in _BUILDINGS for a in ids]
+        walls = Walls.build([w.entities[a].props.get(int(P.EDGES)) or () for a in ids], is_building)
+        distance = int(ok.config.get("perception.los.max-distance", 30000))
+        rays = int(ok.config.get("perception.los.ray-count", 72))
+        for s in senses:
+            w.merge_sense(s)
+            reported = {c.id for c in s.updates.changes if c.urn in _BUILDINGS and c.value(P.FIERYNESS) is not None}
+            predicted = {ids[k] for k in visible_areas(walls, w.xy_of(ok.agent_id), distance, rays) if is_building[k]}
+            assert predicted == reported, (name, s.time)
+            checked += 1
+    assert checked == 600
 
 
-def test_keeps_its_search_target_until_seen():
-    w = worlds.strip_world()
-    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
-    sense(w, 3, {101: 0})
-    assert b.decide(3).path[-1] == 106
-    sense(w, 4, me=(worlds.BRIGADE, 4))
-    assert b.decide(4) == Move((4, 5, 6, 106), reason="search 106")
-    assert b.search_target == 106 and w.search_claims == {worlds.BRIGADE: 106}
-    # Early in the run too (nothing seen yet): pushed nearer another building, it keeps its target.
-    w = worlds.strip_world()
-    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
-    sense(w, 3, me=(worlds.BRIGADE, 3))
-    assert b.decide(3) == Move((3, 2, 1, 101), reason="search 101")
-    sense(w, 4, me=(worlds.BRIGADE, 5))
-    assert b.decide(4) == Move((5, 4, 3, 2, 1, 101), reason="search 101")
+def test_a_team_patrol_sees_every_building_every_few_steps_on_the_test_map(traces_dir):
+    """Four brigades walking at about the kernel's speed, perceiving by line of sight: with no fire, every
+    inflammable building is seen again within 10 steps, and no two mates head for the same lookout."""
+    w, ok, _ = load(traces_dir, "test-firebrigade-1.jsonl.gz")
+    start = w.position_of(ok.agent_id)
+    team = [ok.agent_id + 1000 * k for k in range(4)]
+    x, y = w.centre_of(start)
+    for m in team[1:]:
+        w.merge(ChangeSet(changes=(EntityChange(E.FIRE_BRIGADE, m, (
+            Property.of(P.POSITION, start), Property.of(P.X, int(x)), Property.of(P.Y, int(y)),
+            Property.of(P.WATER_QUANTITY, 15000), Property.of(P.HP, 10000))),)))
+    strategy = make_strategy("extinguish_nearest_to_me")
+    brigades = [Brigade(i, w, strategy, team) for i in team]
+    tm = brigades[0].map
+    g = w.graph
+    where = {b.id: start for b in brigades}
+    carry = {b.id: 0.0 for b in brigades}  # distance walked toward the next area (a long hop takes steps)
+    paths: dict[int, tuple[int, ...]] = {}
+    inflammable = np.flatnonzero(w.static.inflammable)
+    gaps: list[int] = []
+    last = np.full(w.static.n_buildings, -1)
+    for t in range(3, 80):
+        seen: set[int] = set()
+        for b in brigades:  # each brigade perceives from where it stands, then decides
+            seen.update(tm.sight.sees(g.index[where[b.id]]).tolist())
+        for i in seen:
+            if last[i] >= 0:
+                gaps.append(t - last[i])
+            last[i] = t
+        sense(w, t, {int(w.static.building_ids[i]): 0 for i in seen})
+        for b in brigades:
+            x, y = w.centre_of(where[b.id])
+            sense(w, t, me=(b.id, where[b.id]))
+        goals = []
+        for b in brigades:
+            a = b.decide(t)
+            assert isinstance(a, Move | Rest) and not isinstance(a, Extinguish)
+            if isinstance(a, Move):
+                assert a.path[0] == where[b.id]
+                assert all(g.connected(p, q) for p, q in zip(a.path, a.path[1:], strict=False))
+                where[b.id], carry[b.id] = _walk(g, a.path, carry[b.id] if a.path == paths.get(b.id) else 0.0)
+                paths[b.id] = a.path[a.path.index(where[b.id]):]
+            if b.patrol_goal is not None:
+                goals.append(b.patrol_goal)
+        assert len(goals) == len(set(goals)), t
+        if t >= 20:
+            stale = t - last[inflammable]
+            assert stale.max() <= 10, (t, w.static.building_ids[inflammable[stale > 10]])
+    assert gaps and np.median(gaps) <= 5
 
 
-def test_stops_searching_and_fights_once_a_fire_is_seen():
+def _walk(g, path: tuple[int, ...], carried: float) -> tuple[int, float]:
+    """(area reached, distance walked beyond it) after one step's walk along `path`, centre to centre."""
+    left = TRAVEL_MM_PER_STEP + carried
+    here = path[0]
+    for nxt in path[1:]:
+        d = float(np.hypot(*(g.xy[g.index[nxt]] - g.xy[g.index[here]])))
+        if d > left:
+            return here, left
+        left -= d
+        here = nxt
+    return here, 0.0
+
+
+def test_a_seen_fire_ends_the_patrol():
     w = worlds.strip_world()
     b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
-    sense(w, 3, {101: 0})
-    assert b.decide(3).reason == "search 106"
+    sense(w, 3, {101: 0}, me=(worlds.BRIGADE, 1))
+    assert b.decide(3).reason.startswith("patrol")
     sense(w, 4, {106: 1}, me=(worlds.BRIGADE, 5))  # on the way it sees 106 burning
     assert b.decide(4) == Extinguish(106, 3000)
-    assert b.search_target is None and w.search_claims == {}
+    assert b.patrol_goal is None
 
 
-def test_team_mates_pick_different_targets():
-    ents = worlds.strip_entities() + [worlds.brigade(worlds.OTHER_BRIGADE, 1, (5000, 5000), 15000)]
-    w = WorldModel.from_entities(ents, worlds.config())
-    team = [worlds.BRIGADE, worlds.OTHER_BRIGADE]
-    strategy = make_strategy("extinguish_nearest_to_me")
-    first, second = (Brigade(i, w, strategy, team) for i in team)
-    sense(w, 3)
-    a1, a2 = first.decide(3), second.decide(3)
-    assert a1.path[-1] == 101 and a2.path[-1] == 106
-    # Either order of decision: the second to decide avoids the first one's target.
-    w2 = WorldModel.from_entities(ents, worlds.config())
-    first, second = (Brigade(i, w2, strategy, team) for i in team)
-    sense(w2, 3)
-    assert second.decide(3).path[-1] == 101 and first.decide(3).path[-1] == 106
-
-
-def test_refill_comes_before_search():
+def test_refill_comes_before_patrol():
     w = worlds.strip_world(water=0)
     b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
     sense(w, 3)
     assert b.decide(3) == Move((1, 2, 3, 200), reason="refill at 200")
-    assert w.search_claims == {}
+    assert b.patrol_goal is None
 
 
-# ---- the test map: a team sweeps the whole map with valid moves, then rests; a seen fire ends the sweep
-
-
-def load_test_map(traces_dir) -> tuple[WorldModel, KAConnectOK]:
-    frames = read_trace(traces_dir / "test-firebrigade-1.jsonl.gz").frames
-    ok = next(m for m in (decode_message(f.payload) for f in frames if f.dir == "to_agent")
-              if isinstance(m, KAConnectOK))
-    return WorldModel.from_connect_ok(ok), ok
-
-
-def perceive_around(w: WorldModel, time: int, moves: dict[int, int]) -> None:
-    """Each brigade walks to its path's end and sees the buildings within SIGHT_MM of it."""
-    seen: dict[int, int] = {}
-    for bid, area in moves.items():
-        sense(w, time, me=(bid, area))
-        d = w.static.building_xy - np.asarray(w.centre_of(area))
-        near = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) <= SIGHT_MM)
-        seen.update({int(w.static.building_ids[i]): 0 for i in near})
-    sense(w, time, seen)
-
-
-def test_a_team_sweeps_the_test_map_then_rests(traces_dir):
-    w, ok = load_test_map(traces_dir)
-    start = w.position_of(ok.agent_id)
-    mates = [ok.agent_id + 1000, ok.agent_id + 2000]
-    for m in mates:  # two more brigades at the same start
-        x, y = w.centre_of(start)
-        w.merge(ChangeSet(changes=(EntityChange(E.FIRE_BRIGADE, m, (
-            Property.of(P.POSITION, start), Property.of(P.X, int(x)), Property.of(P.Y, int(y)),
-            Property.of(P.WATER_QUANTITY, 15000), Property.of(P.HP, 10000))),)))
-    team = [ok.agent_id, *mates]
-    strategy = make_strategy("extinguish_nearest_to_me")
-    brigades = [Brigade(i, w, strategy, team) for i in team]
-    reachable = {int(b) for b in w.static.building_ids[w.static.inflammable]
-                 if w.graph.path(start, int(b)) is not None}
-    sense(w, 3)
-    rested_at = None
-    for t in range(3, 3 + SEARCH_REVISIT_AFTER):
-        moves = {}
-        for b in brigades:
-            a = b.decide(t)
-            if isinstance(a, Move):
-                assert_valid_move(w, a, w.position_of(b.id))
-                moves[b.id] = a.path[-1]
-            else:
-                assert isinstance(a, Rest) and a.reason.startswith("nothing")
-        targets = [b.search_target for b in brigades if b.search_target is not None]
-        assert len(targets) == len(set(targets))  # never two mates on one target
-        if t == 3:
-            assert len(targets) == 3
-        if not moves:
-            rested_at = t
-            break
-        perceive_around(w, t, moves)
-    assert rested_at is not None, "the sweep did not finish within the revisit period"
-    assert all(w.last_seen[w.static.index_of[b]] >= 3 for b in reachable)
-    # A fire seen ends the rest: every brigade fights it (extinguishes in range, approaches otherwise).
-    fire = int(w.static.building_ids[w.static.inflammable][0])
-    sense(w, rested_at + 1, {fire: 1})
-    for b in brigades:
-        a = b.decide(rested_at + 1)
-        assert a == Extinguish(fire, 3000) or (isinstance(a, Move) and a.reason == f"approach {fire}")
-    assert all(b.search_target is None for b in brigades)
+def test_with_everything_seen_just_now_a_brigade_stands_at_a_lookout():
+    w = worlds.strip_world()
+    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
+    sense(w, 3, {101: 0, 106: 0, 300: 0, 200: 0}, me=(worlds.BRIGADE, 1))
+    a = b.decide(3)
+    # Road 3 sees both inflammable buildings it can reach (101 and 106): the best place to stand and watch.
+    assert a == Move((1, 2, 3), reason="patrol 3")
+    sense(w, 4, {101: 0, 106: 0}, me=(worlds.BRIGADE, 3))
+    assert b.decide(4) == Rest("watch from a lookout")

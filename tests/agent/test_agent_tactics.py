@@ -1,12 +1,15 @@
-"""Tactics: path finding, refill and range rules on hand-made worlds and on the test map."""
+"""Tactics on hand-made worlds and on the test map: range and sight, expiring beliefs, water, division of work."""
 
 from __future__ import annotations
 
 import fb_worlds as worlds
 import pytest
+from fb_worlds import sense
 
-from agent.brigade import Brigade, Extinguish, Move, Rest, to_message
+from agent import tactics
+from agent.brigade import Brigade, Extinguish, Move, Refill, Rest, to_message
 from agent.decision.strategies import make_strategy
+from agent.tactics import FRESH_STEPS
 from agent.world import WorldModel
 from protocol.entities import ChangeSet, EntityChange, Property
 from protocol.messages import AKExtinguish, AKMove, AKRest, KAConnectOK, decode_message, encode_message
@@ -16,7 +19,7 @@ from protocol.urn import PropertyURN as P
 
 
 class Target:
-    """A strategy that always names one building (by id), or nothing."""
+    """A strategy that always names one building (by id) while it burns, or nothing."""
 
     name = "fixed"
 
@@ -31,12 +34,11 @@ class Target:
         return view.static.index_of[self.building_id]
 
 
-def move_to(world: WorldModel, eid: int, area: int, water: int | None = None) -> None:
-    x, y = world.centre_of(area)
-    props = [Property.of(P.POSITION, area), Property.of(P.X, int(x)), Property.of(P.Y, int(y))]
-    if water is not None:
-        props.append(Property.of(P.WATER_QUANTITY, water))
-    world.merge(ChangeSet(changes=(EntityChange(E.FIRE_BRIGADE, eid, tuple(props)),)))
+def team_world(n: int = 2, **kw) -> tuple[WorldModel, list[int]]:
+    ents = worlds.strip_entities(**kw)
+    ids = [worlds.BRIGADE + k for k in range(n)]
+    ents += [worlds.brigade(i, 1, (5000, 5000), 15000) for i in ids[1:]]
+    return WorldModel.from_entities(ents, worlds.config()), ids
 
 
 def test_graph_paths_on_the_strip():
@@ -46,7 +48,6 @@ def test_graph_paths_on_the_strip():
     assert g.path(1, 300) is None  # walls only
     assert g.connected(3, 200) and not g.connected(1, 3)
     assert g.distance(1, 4) == pytest.approx(30000.0)
-    # nearest area within 15 m of building 106's centre (55000, 15000): road 5 is 14.1 m away, first on the way
     assert g.path_into_range(1, (55000.0, 15000.0), 15000.0) == [1, 2, 3, 4, 5]
     place, dist, path = g.nearest(1, [200, 106])
     assert (place, path) == (200, [1, 2, 3, 200]) and dist == pytest.approx(30000.0)
@@ -57,26 +58,58 @@ def test_nothing_before_ignoreuntil_then_one_command_per_step():
     w = worlds.strip_world()
     b = Brigade(worlds.BRIGADE, w, Target(None))
     assert b.decide(1) is None and b.decide(2) is None
-    assert b.decide(3) == Move((1, 101), reason="search 101")  # no fire known: look at the nearest building
+    a = b.decide(3)  # no fire known, nothing seen yet: patrol toward a lookout
+    assert isinstance(a, Move) and a.reason.startswith("patrol") and a.path[0] == 1
     assert b.stats.steps == 1
 
 
-def test_extinguish_in_range_move_when_not():
+def test_extinguish_a_fresh_target_in_range_approach_a_vantage_otherwise():
     w = worlds.strip_world()
     b = Brigade(worlds.BRIGADE, w, Target(101))
-    assert b.decide(3) == Extinguish(101, 3000)  # 10 m from building 101's centre
-    b.strategy = Target(106)
+    sense(w, 3, {101: 2}, me=(worlds.BRIGADE, 1))
+    assert b.decide(3) == Extinguish(101, 3000)  # 10 m from building 101's centre, seen just now
+    sense(w, 4, {101: 2}, me=(worlds.BRIGADE, 4))  # 30.4 m away: out of the 15 m reach
     a = b.decide(4)
-    assert isinstance(a, Move) and a.path == (1, 2, 3, 4, 5) and a.destination == (-1, -1)
-    move_to(w, worlds.BRIGADE, 5)
-    assert b.decide(5) == Extinguish(106, 3000)
+    # The nearest area within reach from which line of sight shows 101: road 2 (14.1 m from its centre).
+    assert a == Move((4, 3, 2), reason="approach 101")
     b.strategy = Target(300)
-    assert b.decide(6) == Rest("target unreachable")
+    sense(w, 5, {300: 2}, me=(worlds.BRIGADE, 1))
+    assert b.decide(5) == Rest("target unreachable")
+
+
+def test_a_stale_target_is_looked_at_before_more_water_goes_on_it():
+    w = worlds.strip_world()
+    b = Brigade(worlds.BRIGADE, w, Target(101))
+    sense(w, 3, {101: 2}, me=(worlds.BRIGADE, 2))
+    assert b.decide(3) == Extinguish(101, 3000)
+    for t in range(4, 4 + FRESH_STEPS):  # not seen again for a while: a couple more shots are fine
+        sense(w, t, me=(worlds.BRIGADE, 2))
+        assert isinstance(b.decide(t), Extinguish)
+    t = 4 + FRESH_STEPS
+    sense(w, t, me=(worlds.BRIGADE, 2))
+    # Road 2 should have shown 101 and did not (a ray grazing a corner): no water on the belief, and the
+    # brigade walks to the other vantage to look.
+    a = b.decide(t)
+    assert a == Move((2, 1), reason="verify 101")
+    sense(w, t + 1, {101: 6}, me=(worlds.BRIGADE, 1))  # it went out meanwhile: the strategy has nothing
+    b.strategy = make_strategy("extinguish_nearest_to_me")
+    assert not isinstance(b.decide(t + 1), Extinguish)
+
+
+def test_never_fight_from_inside_a_refuge():
+    w = worlds.strip_world(**{"fire.extinguish.max-distance": "30000"})
+    b = Brigade(worlds.BRIGADE, w, Target(101))
+    sense(w, 3, {101: 2}, me=(worlds.BRIGADE, 200))  # 20 m from 101: in reach, but inside the refuge
+    a = b.decide(3)
+    assert isinstance(a, Move) and a.path[0] == 200 and a.reason == "approach 101"
+    sense(w, 4, {101: 2}, me=(worlds.BRIGADE, a.path[-1]))
+    assert b.decide(4) == Extinguish(101, 3000)
 
 
 def test_water_is_capped_by_tank_and_max_sum():
     w = worlds.strip_world(water=3500)
     b = Brigade(worlds.BRIGADE, w, Target(101))
+    sense(w, 3, {101: 2})
     assert b.decide(3) == Extinguish(101, 3000)
 
     class Thrifty(Target):  # a strategy may refill later (its own threshold): then the tank caps the water
@@ -84,8 +117,10 @@ def test_water_is_capped_by_tank_and_max_sum():
             return 0
 
     w2 = worlds.strip_world(water=2000)
+    sense(w2, 3, {101: 2})
     assert Brigade(worlds.BRIGADE, w2, Thrifty(101)).decide(3) == Extinguish(101, 2000)
     w3 = worlds.strip_world(water=5000, **{"fire.extinguish.max-sum": "4000"})
+    sense(w3, 3, {101: 2})
     assert Brigade(worlds.BRIGADE, w3, Target(101)).decide(3) == Extinguish(101, 4000)
 
 
@@ -95,15 +130,37 @@ def test_refill_goes_to_the_refuge_and_stays_until_full():
     b = Brigade(worlds.BRIGADE, w, strat)
     a = b.decide(3)
     assert isinstance(a, Move) and a.path == (1, 2, 3, 200) and b.refilling
-    move_to(w, worlds.BRIGADE, 200, water=2500)
-    assert b.decide(4) == Rest("refilling")
-    move_to(w, worlds.BRIGADE, 200, water=14999)
-    assert b.decide(5) == Rest("refilling")  # not full yet: stay, even though a shot is affordable
+    sense(w, 4, me=(worlds.BRIGADE, 200), water=2500)
+    assert b.decide(4) == Refill(200)
+    sense(w, 5, me=(worlds.BRIGADE, 200), water=14999)
+    assert b.decide(5) == Refill(200)  # not full yet, and no fire calls: stay
     assert strat.calls == 0  # no target asked for while refilling
-    move_to(w, worlds.BRIGADE, 200, water=15000)
+    sense(w, 6, {101: 2}, me=(worlds.BRIGADE, 200), water=15000)
     a = b.decide(6)
     assert not b.refilling and strat.calls == 1
-    assert isinstance(a, Move) and a.path[0] == 200  # back towards building 101
+    assert isinstance(a, Move) and a.path[0] == 200  # back out, towards building 101
+
+
+def test_a_refilling_brigade_with_some_water_is_called_out_to_a_fresh_fire():
+    w = worlds.strip_world(water=1000)
+    b = Brigade(worlds.BRIGADE, w, Target(101))
+    b.decide(3)
+    sense(w, 4, {101: 2}, me=(worlds.BRIGADE, 200), water=2500)
+    assert b.decide(4) == Refill(200)  # less than a few shots: keep filling, fire or not
+    sense(w, 5, {101: 2}, me=(worlds.BRIGADE, 200), water=9000)
+    a = b.decide(5)
+    assert isinstance(a, Move) and a.reason == "approach 101" and not b.refilling
+
+
+def test_a_hydrant_on_the_way_does_not_capture_the_brigade():
+    w = worlds.strip_world(water=1000, hydrant=2)
+    b = Brigade(worlds.BRIGADE, w, Target(None))
+    assert b.decide(3) == Move((1, 2, 3, 200), reason="refill at 200")  # refuge: full far sooner
+    sense(w, 4, me=(worlds.BRIGADE, 2), water=1400)  # on the hydrant, mid-way
+    assert b.decide(4) == Move((2, 3, 200), reason="refill at 200")
+    # With the tank nearly full, the hydrant it stands on is the sooner place: it stays there.
+    sense(w, 5, me=(worlds.BRIGADE, 2), water=14600)
+    assert b.decide(5) == Refill(2)
 
 
 def test_hydrant_used_only_if_no_lower_id_team_mate_stands_on_it():
@@ -128,15 +185,26 @@ def test_a_refuge_on_fire_does_not_refill():
     assert b.decide(3) == Rest("no reachable refill place")
 
 
-def test_strategy_choosing_a_non_building_is_refused():
+def test_a_free_brigade_tops_up_unless_a_mate_is_refilling_already():
+    w, ids = team_world(2, water=6000)
+    x, y = w.centre_of(1)
+    w.merge(ChangeSet(changes=(EntityChange(E.FIRE_BRIGADE, ids[1], (Property.of(P.WATER_QUANTITY, 6000),)),)))
+    first, second = (Brigade(i, w, Target(None), ids) for i in ids)
+    a1, a2 = first.decide(3), second.decide(3)
+    assert a1 == Move((1, 2, 3, 200), reason="refill at 200") and first.refilling
+    assert isinstance(a2, Move) and a2.reason.startswith("patrol") and not second.refilling
+
+
+def test_strategy_choosing_a_non_building_is_never_sent_water():
     w = worlds.strip_world()
 
     class Bad:
         def choose(self, view, me):
             return 0
 
-    # Corrupt the static ids so index 0 names a road: the tactics must not send that as a target.
+    # Corrupt the static ids so index 0 names a road: the command must not name it as a target.
     b = Brigade(worlds.BRIGADE, w, Bad())
+    sense(w, 3, {101: 2})
     w.static.building_ids[0] = 3
     assert b.decide(3) == Rest("invalid target")
 
@@ -151,44 +219,87 @@ def test_dead_or_buried_brigade_rests():
 
 
 def test_commands_carry_time_id_and_every_component():
-    for action, cls in ((Rest(), AKRest), (Move((1, 2)), AKMove), (Extinguish(101, 3000), AKExtinguish)):
+    for action, cls in ((Rest(), AKRest), (Move((1, 2)), AKMove), (Extinguish(101, 3000), AKExtinguish),
+                        (Refill(200), AKRest)):
         msg = decode_message(encode_message(to_message(action, 123, 7)))
         assert isinstance(msg, cls) and msg.agent_id == 123 and msg.time == 7
     mv = decode_message(encode_message(to_message(Move((1, 2)), 123, 7)))
     assert mv.path == (1, 2) and (mv.destination_x, mv.destination_y) == (-1, -1)
 
 
-def test_on_the_test_map_refill_path_and_ranges(traces_dir):
+def test_one_brigade_to_a_small_fire_several_to_a_big_one():
+    w, ids = team_world(2)
+    strategy = make_strategy("extinguish_nearest_to_me")
+    near, far = (Brigade(i, w, strategy, ids) for i in ids)
+    sense(w, 3, me=(ids[1], 4))
+    sense(w, 3, {101: (1, 60)}, me=(ids[0], 1))  # small, just ignited: one shot cools it
+    assert near.decide(3) == Extinguish(101, 3000)
+    assert not isinstance(far.decide(3), Extinguish) and far.target is None  # handed elsewhere: patrols
+    # A big, hot building needs more than one brigade: both go.
+    w, ids = team_world(2, area_101=2000)
+    near, far = (Brigade(i, w, strategy, ids) for i in ids)
+    sense(w, 3, me=(ids[1], 4))
+    sense(w, 3, {101: (2, 400)}, me=(ids[0], 1))
+    assert near.decide(3) == Extinguish(101, 3000)
+    assert far.decide(3) == Move((4, 3, 2), reason="approach 101")
+    tm = near.map
+    i = w.static.index_of[101]
+    assert tm.brigades_needed(i, 400.0, 4) == 4 and tm.brigades_needed(i, 400.0, 2) == 2
+
+
+def test_a_stale_fire_sends_one_brigade_to_look():
+    w, ids = team_world(2)
+    strategy = make_strategy("extinguish_nearest_to_me")
+    first, second = (Brigade(i, w, strategy, ids) for i in ids)
+    sense(w, 3, {101: (2, 400)}, me=(ids[0], 4))
+    sense(w, 3 + FRESH_STEPS + 2, me=(ids[1], 5))
+    t = 3 + FRESH_STEPS + 2
+    a1, a2 = first.decide(t), second.decide(t)
+    assert a1.reason == "verify 101" and not a2.reason.startswith("verify")
+
+
+def test_the_test_map_refill_path_and_ranges(traces_dir):
     frames = read_trace(traces_dir / "testfire-firebrigade-1.jsonl.gz").frames
     ok = next(m for m in (decode_message(f.payload) for f in frames if f.dir == "to_agent")
               if isinstance(m, KAConnectOK))
     w = WorldModel.from_connect_ok(ok)
     me = ok.agent_id
     g = w.graph
-    # Every building can be reached from the brigade's start, along connected areas.
-    for bid in w.static.building_ids:
+    for bid in w.static.building_ids:  # every building can be reached from the start along connected areas
         path = g.path(256, int(bid))
         assert path is not None and path[0] == 256 and path[-1] == bid
         assert all(g.connected(a, b) for a, b in zip(path, path[1:], strict=False))
-    move_to(w, me, 256, water=0)
+    sense(w, 3, me=(me, 256), water=0)
     b = Brigade(me, w, make_strategy("extinguish_nearest_to_me"))
     a = b.decide(3)
     assert isinstance(a, Move) and a.path[-1] in w.refuge_ids
-    # Range: building 905 (the recorded fire) is within 50 m of 256's brigade position, 254 is not.
-    w.merge(ChangeSet(changes=(EntityChange(E.BUILDING, 905, (Property.of(P.FIERYNESS, 1),)),)))
-    move_to(w, me, 256, water=15000)
+    # Building 905 (the recorded fire) is within 50 m of road 256, and seen from it: fight from there.
+    sense(w, 4, {905: 1}, me=(me, 256), water=15000)
     b = Brigade(me, w, make_strategy("extinguish_nearest_to_me"))
-    assert b.decide(3) == Extinguish(905, 3000)
+    assert b.decide(4) == Extinguish(905, 3000)
+    i = w.static.index_of[905]
+    assert g.index[256] in set(b.map.sight.seen_from(i).tolist())
+    vantage = b.map.vantage(i)
+    assert vantage.size and not b.map.is_building_area[vantage].any()
 
 
 def test_a_stuck_brigade_fights_what_it_can_reach():
     w = worlds.strip_world()
-    w.merge(ChangeSet(changes=(EntityChange(E.BUILDING, 101, (Property.of(P.FIERYNESS, 2),)),)))
     b = Brigade(worlds.BRIGADE, w, Target(106))
-    moves = [b.decide(t) for t in (3, 4, 5)]
+    moves = []
+    for t in (3, 4, 5):
+        sense(w, t, {101: 2, 106: 2}, me=(worlds.BRIGADE, 1))
+        moves.append(b.decide(t))
     assert all(isinstance(a, Move) for a in moves) and not b.stuck  # 2 moves seen without progress so far
+    sense(w, 6, {101: 2, 106: 2}, me=(worlds.BRIGADE, 1))
     assert b.decide(6) == Extinguish(101, 3000)  # 3 moves went nowhere: fight the fire within reach
     assert b.stuck
-    b2 = Brigade(worlds.BRIGADE, worlds.strip_world(), Target(106))
-    for t in (3, 4, 5, 6):
-        assert isinstance(b2.decide(t), Move)  # stuck, but nothing burns within reach: keep trying
+
+
+def test_needed_brigades_grow_with_heat_capacity_and_temperature():
+    w = worlds.strip_world(area_101=1000)
+    tm = Brigade(worlds.BRIGADE, w, Target(None)).map
+    i = w.static.index_of[101]
+    low, high = tm.brigades_needed(i, 60.0, 12), tm.brigades_needed(i, 600.0, 12)
+    assert 1 <= low < high <= 12
+    assert tactics.TacticalMap.brigades_needed(tm, i, 600.0, 3) == 3  # never more than the team

@@ -1,0 +1,577 @@
+"""Fire-brigade tactics for both worlds: from beliefs, the brigade's own state and the road graph, one command.
+
+The decision module (a fixed rule or the learned policy) says *which* burning building to fight; this module
+decides *how*, and what to do when no fight is needed. It is pure: no WorldModel, no protobuf, no sockets.
+A world hands it a `FireView` (what the team believes), the step at which each building was last perceived,
+the brigade's own state (`Me`), per-brigade memory (`Memory`) and the team's blackboard (`TeamBoard`), and
+gets back a `Command` with a reason.
+
+Rules, in order (each one answers a failure measured on the real kernel, see the module's tests):
+
+1. **Water.** Refill when the tank cannot pay one useful extinguish (the strategy's threshold). Refill
+   where the tank is full soonest (travel + filling time), and only there: a hydrant passed on the way to a
+   refuge does not capture the brigade, and a brigade on a slow hydrant leaves for a refuge once that is
+   sooner. A free brigade tops up early when few mates are refilling, so the team never drains at once;
+   a refilling brigade with a few shots left is called out when a fire nobody covers is in view.
+2. **Beliefs expire.** A building's state is only as recent as its last perception. Water goes only on a
+   target seen within `FRESH_STEPS`, never from inside a building (a refuge sees almost nothing), and only
+   within the extinguish distance. Otherwise the brigade walks to a *vantage*: the nearest area from which
+   line of sight (`agent.sight`) shows the target within extinguish range. A vantage that did not show its
+   target is dropped for that building.
+3. **Divide the work.** A fire needs as many brigades as can cool it within a few steps (`brigades_needed`,
+   from its heat capacity and temperature, SIMULATION.md §1); a fire whose state is stale needs one (to look).
+   A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the strategy then
+   chooses again among the fires left (fixed rules only: a learner decides once). The nearest brigades fight
+   and the rest are handed the other fires, or patrol.
+4. **Find fires early.** A brigade with nothing to fight patrols: it heads for the lookout area whose line of
+   sight covers the most *stale* buildings (not seen for `REVISIT_STEPS`) per step of travel, skipping what
+   mates already see or are heading to see, and keeps that goal until it is reached or no longer worth it.
+5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from agent.decision import rules
+from agent.fireview import BURNT_OUT, UNBURNT, FireConfig, FireView, on_fire
+from agent.sight import SightMap
+
+#: Rough travel speed of a rescue agent, mm per step (≈0.7 m/s over 60 s, PROTOCOL §5.3). Only used to
+#: weigh travel against filling time or coverage; never a kernel limit.
+TRAVEL_MM_PER_STEP = 40000.0
+#: Consecutive moves without any change of position after which a brigade counts as stuck.
+STUCK_AFTER = 3
+#: A belief seen at most this many steps ago counts as current: water may go on it. Older: look first.
+FRESH_STEPS = 2
+#: A building not seen for more than this many steps is worth a patrol's look (the test map's fires reach
+#: a neighbour in about a dozen steps, so a 5–10 step revisit finds them before they spread).
+REVISIT_STEPS = 1
+#: Staleness credited per building is capped here, so a far, long-unseen corner does not outweigh a near street.
+STALE_CAP = 40
+#: Steps a fire should take to cool: brigades needed = water to cool it / (this many full shots each).
+COOL_WITHIN_STEPS = 3
+#: Margin on the water a fire needs: burning keeps adding energy while we cool it.
+HEAT_MARGIN = 1.5
+#: Energy one water unit removes from a burning building, and the ignition point (SIMULATION.md §1.2, §2).
+WATER_ENERGY = 20.0
+IGNITION_T = 47.0
+#: Heat capacity per m³ by building code (0 wood, 1 steel, 2 concrete; others count as concrete).
+HEAT_CAPACITY = {0: 1.1, 1: 1.0, 2: 1.5}
+FLOOR_HEIGHT_M = 3.0
+#: A free brigade below this share of a full tank tops up, if few mates are refilling.
+TOP_UP_BELOW = 0.6
+#: A refilling brigade holding this share of a full tank may be called out to an uncovered fire.
+CALL_OUT_AT = 0.4
+#: Range margin (mm) for vantage areas, so rounding never leaves a brigade a hair out of range.
+RANGE_MARGIN_MM = 500.0
+#: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
+STATUS_MAX_AGE = 2
+
+
+# ------------------------------------------------------------------------------------------- commands
+
+
+@dataclass(frozen=True)
+class Rest:
+    reason: str = "nothing to do"
+
+
+@dataclass(frozen=True)
+class Move:
+    path: tuple[int, ...]
+    reason: str = ""
+    destination: tuple[int, int] = (-1, -1)  # -1/-1: walk to the last area's centre
+
+
+@dataclass(frozen=True)
+class Extinguish:
+    target: int
+    water: int
+    reason: str = field(default="", compare=False)
+
+
+@dataclass(frozen=True)
+class Refill:
+    """Stay where we are and let the tank fill (the kernel refills whatever the command: sent as a rest)."""
+
+    place: int
+    reason: str = field(default="refilling", compare=False)
+
+
+Command = Rest | Move | Extinguish | Refill
+
+
+# ------------------------------------------------------------------------------------------- inputs
+
+
+@dataclass(frozen=True)
+class Me:
+    """The deciding brigade as it knows itself this step."""
+
+    id: int
+    area: int | None  # area id it stands in
+    xy: tuple[float, float] | None
+    water: int
+
+
+@dataclass
+class Status:
+    """What the team knows of one brigade (posted every step it decides)."""
+
+    time: int
+    area: int | None
+    xy: tuple[float, float] | None
+    water: int
+    mode: str  # fight | approach | verify | patrol | refill | rest
+    target: int | None = None  # building index it fights, approaches or verifies
+    goal: int | None = None  # area index its patrol heads for
+
+
+class TeamBoard:
+    """The team's shared blackboard: each brigade's latest `Status`. One per team (in memory or via radio)."""
+
+    def __init__(self) -> None:
+        self.status: dict[int, Status] = {}
+
+    def post(self, brigade: int, status: Status) -> None:
+        self.status[int(brigade)] = status
+
+    def mates(self, me: int, time: int) -> list[tuple[int, Status]]:
+        return [(b, s) for b, s in sorted(self.status.items())
+                if b != me and s.time >= time - STATUS_MAX_AGE]
+
+
+@dataclass
+class Memory:
+    """One brigade's tactical memory between steps."""
+
+    refilling: bool = False
+    voluntary: bool = False  # topping up by choice (not forced by an empty tank)
+    refill_place: int | None = None
+    target: int | None = None  # building id of the current fight/approach
+    goal: int | None = None  # area id of the patrol goal
+    stuck_moves: int = 0
+    last_command: Command | None = None
+    last_xy: tuple[float, float] | None = None
+    last_area: int | None = None
+
+    @property
+    def stuck(self) -> bool:
+        return self.stuck_moves >= STUCK_AFTER
+
+    def track_motion(self, xy: tuple[float, float] | None) -> None:
+        """Count consecutive moves that left us in place (call once per step, before deciding)."""
+        if isinstance(self.last_command, Move):
+            self.stuck_moves = self.stuck_moves + 1 if xy == self.last_xy else 0
+
+
+class Chooser:
+    """The decision module as the tactics use it. `rechoose`: may it be asked again on a masked view?"""
+
+    def __init__(self, choose: Callable[[FireView], int | None], observe: Callable[[FireView], None] | None = None,
+                 rechoose: bool = True) -> None:
+        self._choose = choose
+        self._observe = observe
+        self.rechoose = rechoose
+
+    def choose(self, view: FireView) -> int | None:
+        return self._choose(view)
+
+    def observe(self, view: FireView) -> None:
+        if self._observe is not None:
+            self._observe(view)
+
+
+# ------------------------------------------------------------------------------------------- the map
+
+
+class TacticalMap:
+    """What the tactics precompute once per map: area kinds, line of sight, vantages, patrol lookouts.
+
+    `graph` is an `agent.world.AreaGraph` (ids, xy, index, tree_to, path, nearest); building indices are the
+    `MapStatic` ones. `area_building[k]` is the building index of area k, or -1 for roads and hydrants.
+    """
+
+    def __init__(self, static, graph, sight: SightMap, refuge_ids: Sequence[int], hydrant_ids: Sequence[int],
+                 fire: FireConfig) -> None:
+        self.static = static
+        self.graph = graph
+        self.sight = sight
+        self.fire = fire
+        n = len(graph)
+        ids = [int(a) for a in graph.ids]
+        self.area_building = np.array([static.index_of.get(a, -1) for a in ids], dtype=np.int64)
+        self.is_building_area = self.area_building >= 0
+        self.refuge_ids = frozenset(int(r) for r in refuge_ids)
+        self.hydrant_ids = frozenset(int(h) for h in hydrant_ids)
+        self.is_refuge_area = np.zeros(n, dtype=bool)
+        for r in self.refuge_ids:
+            if r in graph.index:
+                self.is_refuge_area[graph.index[r]] = True
+        # Heat capacity of each building (SIMULATION.md §1.1), for the brigades a fire needs.
+        cap = np.array([HEAT_CAPACITY.get(int(m), HEAT_CAPACITY[2]) for m in static.material], dtype=np.float64)
+        self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
+        self._vantage: dict[int, np.ndarray] = {}
+        self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
+        self.hopeless: set[int] = set()  # building indices without any vantage left
+        # Patrol lookouts: road areas that see at least one inflammable building; flat (row, building) pairs.
+        inflammable = static.inflammable
+        cand, rows, cols = [], [], []
+        for k in range(n):
+            if self.is_building_area[k]:
+                continue
+            seen = sight.sees(k)
+            seen = seen[inflammable[seen]]
+            if seen.size:
+                rows.append(np.full(seen.size, len(cand), dtype=np.int64))
+                cols.append(seen)
+                cand.append(k)
+        self.lookouts = np.asarray(cand, dtype=np.int64)
+        self.lookout_row = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+        self.lookout_building = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
+        self.lookout_pos = {int(k): i for i, k in enumerate(cand)}
+
+    def area_index(self, area_id: int | None) -> int | None:
+        return None if area_id is None else self.graph.index.get(int(area_id))
+
+    def vantage(self, b: int) -> np.ndarray:
+        """Area indices to fight building `b` from: not a building, within extinguish range of its centre, and
+        (by line of sight) showing it. Without any: road areas within sight range, then any within reach."""
+        hit = self._vantage.get(b)
+        if hit is not None:
+            return hit
+        g = self.graph
+        centre = self.static.building_xy[b]
+        reach = float(self.fire.max_distance) - RANGE_MARGIN_MM
+        d = np.hypot(*(g.xy - centre).T)
+        road = ~self.is_building_area
+        bad = np.zeros(len(g), dtype=bool)
+        bad[list(self.bad_vantage.get(b, ()))] = True
+        seen = np.zeros(len(g), dtype=bool)
+        seen[self.sight.seen_from(b)] = True
+        out = np.flatnonzero(seen & road & (d <= reach) & ~bad)
+        if out.size == 0:
+            out = np.flatnonzero(road & (d <= min(reach, self.sight.view_distance)) & ~bad)
+        if out.size == 0:
+            out = np.flatnonzero((d <= reach) & ~self.is_refuge_area & ~bad)
+        self._vantage[b] = out
+        if out.size == 0:
+            self.hopeless.add(int(b))
+        return out
+
+    def without_hopeless(self, view: FireView) -> FireView:
+        """`view` with the fires we found no spot to see masked out (the strategy would pick them forever)."""
+        if not self.hopeless:
+            return view
+        idx = np.fromiter(self.hopeless, dtype=np.int64)
+        if not on_fire(view.fieryness[idx]).any():
+            return view
+        fier = view.fieryness.copy()
+        fier[idx] = UNBURNT
+        return replace(view, fieryness=fier)
+
+    def drop_vantage(self, b: int, area: int) -> None:
+        """Area `area` did not show building `b` (the brigade stood off its centre, or a ray grazed a corner)."""
+        self.bad_vantage.setdefault(b, set()).add(int(area))
+        self._vantage.pop(b, None)
+
+    def brigades_needed(self, b: int, temperature: float, team: int) -> int:
+        """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
+        excess = max(float(temperature) - IGNITION_T + 1.0, 25.0)
+        water = HEAT_MARGIN * excess * float(self.heat_capacity[b]) / WATER_ENERGY
+        per_brigade = COOL_WITHIN_STEPS * float(self.fire.max_water_per_step)
+        return int(min(max(1, math.ceil(water / per_brigade)), max(1, team)))
+
+
+# ------------------------------------------------------------------------------------------- deciding
+
+
+@dataclass
+class Situation:
+    """Everything one decision reads. `last_seen[i]`: step building i was last perceived (-1: never)."""
+
+    map: TacticalMap
+    view: FireView
+    last_seen: np.ndarray
+    time: int
+    me: Me
+    memory: Memory
+    board: TeamBoard
+    chooser: Chooser
+    refill_threshold: int
+    refill_places: Sequence[int]  # area ids usable now (refuges that can refill, hydrants free for us)
+    team_size: int = 1
+
+    @property
+    def config(self) -> FireConfig:
+        return self.view.config
+
+    def age(self, b: int) -> int:
+        seen = int(self.last_seen[b])
+        return 10 ** 6 if seen < 0 else self.time - seen
+
+
+def decide(s: Situation) -> Command:
+    """This step's command for `s.me` (see the module docstring for the rules)."""
+    me, mem, cfg = s.me, s.memory, s.config
+    here = s.map.area_index(me.area)
+    if here is None:
+        return _post(s, "rest", None, Rest("own position unknown"))
+
+    if mem.refilling and rules.refill_complete(me.water, cfg):
+        mem.refilling = mem.voluntary = False
+        mem.refill_place = None
+    if not mem.refilling and rules.needs_refill(me.water, cfg, s.refill_threshold):
+        mem.refilling, mem.voluntary = True, False
+    if mem.refilling:
+        called = _called_out(s)
+        if called is None:
+            s.chooser.observe(s.view)  # a learner still counts the reward of steps it did not decide
+            return _refill(s, here)
+        mem.refilling = mem.voluntary = False
+        mem.refill_place = None
+        return _fight(s, here, called)
+
+    target = _choose_target(s)
+    if target is None:
+        mem.target = None
+        if _should_top_up(s):
+            mem.refilling, mem.voluntary = True, True
+            return _refill(s, here)
+        return _patrol(s, here)
+    return _fight(s, here, target)
+
+
+def _post(s: Situation, mode: str, target: int | None, command: Command, goal: int | None = None) -> Command:
+    s.board.post(s.me.id, Status(s.time, s.me.area, s.me.xy, s.me.water, mode, target, goal))
+    return command
+
+
+# ----- choosing what to fight
+
+
+def _saturated(s: Situation, view: FireView) -> np.ndarray:
+    """Burning buildings that enough mates nearer than us already claim (see rule 3)."""
+    out = np.zeros(view.static.n_buildings, dtype=bool)
+    if s.me.xy is None:
+        return out
+    claims: dict[int, list[tuple[float, int]]] = {}
+    for mate, st in s.board.mates(s.me.id, s.time):
+        if st.target is not None and st.mode in ("fight", "approach", "verify") and st.xy is not None:
+            claims.setdefault(st.target, []).append((_dist(st.xy, view.static.building_xy[st.target]), mate))
+    for b, cl in claims.items():
+        if not on_fire(view.fieryness[b : b + 1])[0]:
+            continue
+        mine = (_dist(s.me.xy, view.static.building_xy[b]), s.me.id)
+        nearer = sum(1 for c in cl if c < mine)
+        if nearer >= _needed(s, b):
+            out[b] = True
+    return out
+
+
+def _needed(s: Situation, b: int) -> int:
+    if s.age(b) > FRESH_STEPS:
+        return 1  # only a look is needed before anything else
+    return s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
+
+
+def _choose_target(s: Situation) -> int | None:
+    """The strategy's target; when it is saturated, the strategy's choice among the fires left (fixed rules)."""
+    view = s.map.without_hopeless(s.view)
+    target = s.chooser.choose(view)
+    if target is None or not s.chooser.rechoose:
+        return target
+    saturated = _saturated(s, view)
+    if not saturated[target]:
+        return target
+    fier = view.fieryness.copy()
+    fier[saturated] = UNBURNT
+    if not on_fire(fier).any():
+        return None
+    return s.chooser.choose(replace(view, fieryness=fier))
+
+
+def _called_out(s: Situation) -> int | None:
+    """While refilling with a few shots in the tank: a fresh fire nobody nearer covers, or None."""
+    if not s.chooser.rechoose or s.me.water < CALL_OUT_AT * s.config.tank_maximum:
+        return None
+    if not s.view.has_fire:
+        return None
+    target = _choose_target(s)
+    if target is None or s.age(target) > FRESH_STEPS:
+        return None
+    return target
+
+
+def _should_top_up(s: Situation) -> bool:
+    cfg = s.config
+    if s.me.water >= TOP_UP_BELOW * cfg.tank_maximum or not s.refill_places:
+        return False
+    refilling = sum(1 for _, st in s.board.mates(s.me.id, s.time) if st.mode == "refill")
+    return refilling < max(1, s.team_size // 3)
+
+
+# ----- fighting
+
+
+def _fight(s: Situation, here: int, b: int) -> Command:
+    me, mem, tm, cfg = s.me, s.memory, s.map, s.config
+    bid = int(s.view.static.building_ids[b])
+    mem.target, mem.goal = bid, None
+    fresh = s.age(b) <= FRESH_STEPS
+    in_building = bool(tm.is_building_area[here])
+    if fresh and not in_building and me.xy is not None and rules.in_range(me.xy, s.view.static.building_xy[b], cfg):
+        amount = rules.extinguish_water(me.water, cfg)
+        if amount > 0:
+            return _post(s, "fight", b, Extinguish(bid, amount, reason=f"fight {bid}"))
+    mode = "approach" if fresh else "verify"
+    spots = tm.vantage(b)
+    if here in set(spots.tolist()):
+        # We stand on a vantage, yet cannot fight from it: the last perception did not show the target, or
+        # it is out of range. Off the area's centre (a move cut short), step to it; else the vantage is wrong.
+        centre = tm.graph.xy[here]
+        if me.xy is not None and _dist(me.xy, centre) > RANGE_MARGIN_MM:
+            return _post(s, mode, b, Move((int(me.area),), reason=f"{mode} {bid}: to the centre"))
+        tm.drop_vantage(b, here)
+        spots = tm.vantage(b)
+    if mem.stuck or spots.size == 0:
+        fallback = _fire_within_reach(s, here)
+        if fallback is not None:
+            return fallback
+    if spots.size == 0:
+        return _post(s, "rest", None, Rest(f"no spot to see {bid}"))
+    found = tm.graph.nearest(me.area, [int(tm.graph.ids[k]) for k in spots])
+    if found is None:
+        return _post(s, "rest", None, Rest("target unreachable"))
+    return _post(s, mode, b, Move(tuple(found[2]), reason=f"{mode} {bid}"))
+
+
+def _fire_within_reach(s: Situation, here: int) -> Command | None:
+    """Extinguish the nearest burning building within max-distance (ties: lowest id), if we have water."""
+    me, cfg, view = s.me, s.config, s.view
+    amount = rules.extinguish_water(me.water, cfg)
+    if me.xy is None or amount <= 0 or s.map.is_refuge_area[here]:
+        return None
+    burning = np.flatnonzero(on_fire(view.fieryness))
+    if burning.size == 0:
+        return None
+    d = view.static.building_xy[burning] - np.asarray(me.xy)
+    d2 = np.einsum("ij,ij->i", d, d)
+    _, bid, i = min(zip(d2.tolist(), view.static.building_ids[burning].tolist(), burning.tolist(), strict=True))
+    if not rules.in_range(me.xy, view.static.building_xy[i], cfg):
+        return None
+    return _post(s, "fight", int(i), Extinguish(int(bid), amount, reason=f"stuck: fight {bid}"))
+
+
+# ----- patrolling
+
+
+def _patrol(s: Situation, here: int) -> Command:
+    """Head for the lookout that sees the most stale buildings per step of travel (rule 4)."""
+    tm, mem = s.map, s.memory
+    if tm.lookouts.size == 0:
+        return _post(s, "rest", None, Rest("nothing to search"))
+    weight = _stale_weights(s)
+    value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
+    goal = tm.area_index(mem.goal)
+    if goal is not None and goal != here and goal in tm.lookout_pos and value[tm.lookout_pos[goal]] > 0:
+        path = tm.graph.path(s.me.area, mem.goal)
+        if path is not None and len(path) > 1:
+            return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
+    mem.goal = None
+    station = not (value > 0).any()
+    if station:  # everything seen just now: stand where we see the most that no mate sees
+        value = np.bincount(tm.lookout_row, weights=_coverage_weights(s)[tm.lookout_building],
+                            minlength=tm.lookouts.size)
+    dist, _ = tm.graph.tree_to((here,))
+    steps = np.asarray(dist, dtype=np.float64)[tm.lookouts] / TRAVEL_MM_PER_STEP
+    score = value / (1.0 + steps)
+    score[~np.isfinite(steps)] = 0.0
+    if here in tm.lookout_pos and not station:
+        score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
+    best = int(np.argmax(score))
+    if score[best] <= 0:
+        return _post(s, "rest", None, Rest("nothing reachable to search"))
+    if station and tm.lookouts[best] == here:
+        return _post(s, "patrol", None, Rest("watch from a lookout"), here)
+    goal_id = int(tm.graph.ids[tm.lookouts[best]])
+    path = tm.graph.path(s.me.area, goal_id)
+    if path is None or len(path) < 2:
+        return _post(s, "rest", None, Rest("nothing reachable to search"))
+    mem.goal = goal_id
+    return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), int(tm.lookouts[best]))
+
+
+def _coverage_weights(s: Situation) -> np.ndarray:
+    """1 for every building that can still burn and no mate sees from where it stands or heads."""
+    weight = (s.map.static.inflammable & (s.view.fieryness != BURNT_OUT)).astype(np.float64)
+    _mask_mates_view(s, weight)
+    return weight
+
+
+def _mask_mates_view(s: Situation, weight: np.ndarray) -> None:
+    tm = s.map
+    for _, st in s.board.mates(s.me.id, s.time):
+        for area in (st.goal, tm.area_index(st.area)):
+            if area is not None:
+                weight[tm.sight.sees(area)] = 0.0
+
+
+def _stale_weights(s: Situation) -> np.ndarray:
+    """Per building: how much a look is worth now. Zero for buildings seen within REVISIT_STEPS, burnt out,
+    or in view of a mate's position or patrol goal."""
+    tm = s.map
+    seen = s.last_seen
+    age = np.where(seen < 0, STALE_CAP + REVISIT_STEPS, s.time - seen).astype(np.float64)
+    # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
+    # the near streets that re-age every few steps.
+    weight = np.clip(age - REVISIT_STEPS, 0.0, float(STALE_CAP)) ** 2
+    weight[~tm.static.inflammable | (s.view.fieryness == BURNT_OUT)] = 0.0
+    _mask_mates_view(s, weight)
+    return weight
+
+
+# ----- refilling
+
+
+def _fill_rate(s: Situation, place: int) -> int:
+    cfg = s.config
+    return cfg.hydrant_refill_rate if place in s.map.hydrant_ids else cfg.refill_rate
+
+
+def _refill(s: Situation, here: int) -> Command:
+    """Go where the tank is full soonest (travel + filling), staying counts as a place with no travel."""
+    me, mem, cfg, g = s.me, s.memory, s.config, s.map.graph
+    places = list(s.refill_places)
+    need = max(0, cfg.tank_maximum - me.water)
+    best: tuple[float, int, list[int]] | None = None
+    if me.area in places:
+        best = (need / max(1, _fill_rate(s, me.area)), int(me.area), [int(me.area)])
+    hydrants = s.map.hydrant_ids
+    for group in ([p for p in places if p not in hydrants], [p for p in places if p in hydrants]):
+        found = g.nearest(me.area, group) if group else None
+        if found is None:
+            continue
+        place, dist, path = found
+        cost = dist / TRAVEL_MM_PER_STEP + need / max(1, _fill_rate(s, place)) + (1.0 if place != me.area else 0.0)
+        if best is None or (cost, place) < (best[0], best[1]):
+            best = (cost, int(place), path)
+    if best is None:
+        return _post(s, "rest", None, Rest("no reachable refill place"))
+    mem.refill_place = best[1]
+    if best[1] == me.area:
+        return _post(s, "refill", None, Refill(best[1]))
+    if mem.stuck:
+        fallback = _fire_within_reach(s, here)
+        if fallback is not None:
+            return fallback
+    return _post(s, "refill", None, Move(tuple(best[2]), reason=f"refill at {best[1]}"))
+
+
+def _dist(a, b) -> float:
+    return float(math.hypot(float(a[0]) - float(b[0]), float(a[1]) - float(b[1])))
