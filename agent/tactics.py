@@ -31,6 +31,7 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -54,9 +55,10 @@ REVISIT_STEPS = 1
 #: Staleness credited per building is capped here, so a far, long-unseen corner does not outweigh a near street.
 STALE_CAP = 40
 #: Steps a fire should take to cool: brigades needed = water to cool it / (this many full shots each).
-COOL_WITHIN_STEPS = 3
-#: Margin on the water a fire needs: burning keeps adding energy while we cool it.
-HEAT_MARGIN = 1.5
+COOL_WITHIN_STEPS = 1.5
+#: Degrees a burning building gains per step while we cool it, counted twice on top of what it holds (on the
+#: test map a 324 m² × 3-floor building at 90–110° gained 10–20° a step between shots).
+BURN_GAIN_T = 15.0
 #: Energy one water unit removes from a burning building, and the ignition point (SIMULATION.md §1.2, §2).
 WATER_ENERGY = 20.0
 IGNITION_T = 47.0
@@ -69,6 +71,10 @@ TOP_UP_BELOW = 0.6
 CALL_OUT_AT = 0.4
 #: Range margin (mm) for vantage areas, so rounding never leaves a brigade a hair out of range.
 RANGE_MARGIN_MM = 500.0
+#: Lookouts within this many steps of walking are weighed by their path and re-chosen every step.
+LOCAL_REACH_STEPS = 1.0
+#: Path length over straight-line distance assumed for farther lookouts.
+DETOUR = 1.3
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
@@ -235,6 +241,43 @@ class TacticalMap:
         self.lookout_row = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
         self.lookout_building = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
         self.lookout_pos = {int(k): i for i, k in enumerate(cand)}
+        self.lookout_xy = graph.xy[self.lookouts] if cand else np.zeros((0, 2))
+        # Outgoing edges with their lengths, for the bounded searches of the patrol.
+        self._out: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+        for v, incoming in enumerate(graph._incoming):
+            for u, w in incoming:
+                self._out[u].append((v, w))
+
+    def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
+        """Areas within path length `limit` of area index `start`: (distance, previous area) by index."""
+        dist = {start: 0.0}
+        prev: dict[int, int] = {}
+        heap = [(0.0, start)]
+        out = self._out
+        while heap:
+            d, u = heapq.heappop(heap)
+            if d > dist[u]:
+                continue
+            for v, w in out[u]:
+                nd = d + w
+                if nd <= limit and nd < dist.get(v, math.inf):
+                    dist[v] = nd
+                    prev[v] = u
+                    heapq.heappush(heap, (nd, v))
+        return dist, prev
+
+    def walk_back(self, prev: dict[int, int], target: int) -> list[int]:
+        """Area ids from the search's start to `target`, from a `reach` result."""
+        out = [target]
+        while out[-1] in prev:
+            out.append(prev[out[-1]])
+        ids = self.graph.ids
+        return [int(ids[k]) for k in reversed(out)]
+
+    def unreachable_lookout(self, pos: int) -> None:
+        """Lookout `pos` cannot be reached from here: stop offering it (its buildings count for nothing)."""
+        self.lookout_building = self.lookout_building[self.lookout_row != pos]
+        self.lookout_row = self.lookout_row[self.lookout_row != pos]
 
     def area_index(self, area_id: int | None) -> int | None:
         return None if area_id is None else self.graph.index.get(int(area_id))
@@ -282,8 +325,8 @@ class TacticalMap:
 
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
         """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
-        excess = max(float(temperature) - IGNITION_T + 1.0, 25.0)
-        water = HEAT_MARGIN * excess * float(self.heat_capacity[b]) / WATER_ENERGY
+        excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + 2.0 * BURN_GAIN_T
+        water = excess * float(self.heat_capacity[b]) / WATER_ENERGY
         per_brigade = COOL_WITHIN_STEPS * float(self.fire.max_water_per_step)
         return int(min(max(1, math.ceil(water / per_brigade)), max(1, team)))
 
@@ -472,39 +515,53 @@ def _fire_within_reach(s: Situation, here: int) -> Command | None:
 
 
 def _patrol(s: Situation, here: int) -> Command:
-    """Head for the lookout that sees the most stale buildings per step of travel (rule 4)."""
+    """Head for the lookout that sees the most stale buildings per step of travel (rule 4).
+
+    A brigade perceives only where each step ends, so lookouts within `LOCAL_REACH_STEPS` are weighed by
+    their true path length and re-chosen every step; a farther one (distance estimated from the straight
+    line) becomes a goal kept until reached or no longer worth the trip.
+    """
     tm, mem = s.map, s.memory
     if tm.lookouts.size == 0:
         return _post(s, "rest", None, Rest("nothing to search"))
     weight = _stale_weights(s)
-    value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
     goal = tm.area_index(mem.goal)
-    if goal is not None and goal != here and goal in tm.lookout_pos and value[tm.lookout_pos[goal]] > 0:
+    if goal is not None and goal != here and weight[tm.sight.sees(goal)].sum() > 0:
         path = tm.graph.path(s.me.area, mem.goal)
         if path is not None and len(path) > 1:
             return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
     mem.goal = None
+    value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
     station = not (value > 0).any()
     if station:  # everything seen just now: stand where we see the most that no mate sees
         value = np.bincount(tm.lookout_row, weights=_coverage_weights(s)[tm.lookout_building],
                             minlength=tm.lookouts.size)
-    dist, _ = tm.graph.tree_to((here,))
-    steps = np.asarray(dist, dtype=np.float64)[tm.lookouts] / TRAVEL_MM_PER_STEP
+    xy = tm.graph.xy[here] if s.me.xy is None else np.asarray(s.me.xy, dtype=np.float64)
+    steps = DETOUR * np.hypot(*(tm.lookout_xy - xy).T) / TRAVEL_MM_PER_STEP
+    dist, prev = tm.reach(here, LOCAL_REACH_STEPS * TRAVEL_MM_PER_STEP)
+    local = [(tm.lookout_pos[k], d) for k, d in dist.items() if k in tm.lookout_pos]
+    for pos, d in local:
+        steps[pos] = d / TRAVEL_MM_PER_STEP
     score = value / (1.0 + steps)
-    score[~np.isfinite(steps)] = 0.0
     if here in tm.lookout_pos and not station:
         score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
     best = int(np.argmax(score))
     if score[best] <= 0:
         return _post(s, "rest", None, Rest("nothing reachable to search"))
-    if station and tm.lookouts[best] == here:
+    target = int(tm.lookouts[best])
+    if station and target == here:
         return _post(s, "patrol", None, Rest("watch from a lookout"), here)
-    goal_id = int(tm.graph.ids[tm.lookouts[best]])
-    path = tm.graph.path(s.me.area, goal_id)
+    goal_id = int(tm.graph.ids[target])
+    if target in dist:
+        path = tm.walk_back(prev, target)
+    else:
+        path = tm.graph.path(s.me.area, goal_id)
+        mem.goal = goal_id
     if path is None or len(path) < 2:
+        mem.goal = None
+        tm.unreachable_lookout(best)
         return _post(s, "rest", None, Rest("nothing reachable to search"))
-    mem.goal = goal_id
-    return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), int(tm.lookouts[best]))
+    return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), target)
 
 
 def _coverage_weights(s: Situation) -> np.ndarray:
