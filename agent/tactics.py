@@ -55,7 +55,7 @@ REVISIT_STEPS = 1
 #: Staleness credited per building is capped here, so a far, long-unseen corner does not outweigh a near street.
 STALE_CAP = 40
 #: Steps a fire should take to cool: brigades needed = water to cool it / (this many full shots each).
-COOL_WITHIN_STEPS = 1.5
+COOL_WITHIN_STEPS = 1.0
 #: Degrees a burning building gains per step while we cool it, counted twice on top of what it holds (on the
 #: test map a 324 m² × 3-floor building at 90–110° gained 10–20° a step between shots).
 BURN_GAIN_T = 15.0
@@ -65,6 +65,8 @@ IGNITION_T = 47.0
 #: Heat capacity per m³ by building code (0 wood, 1 steel, 2 concrete; others count as concrete).
 HEAT_CAPACITY = {0: 1.1, 1: 1.0, 2: 1.5}
 FLOOR_HEIGHT_M = 3.0
+#: Patrol weight of a stale building next to a known fire (`fire_neighbours`), against 1 elsewhere.
+NEAR_FIRE_WEIGHT = 4.0
 #: A free brigade below this share of a full tank tops up, if few mates are refilling.
 TOP_UP_BELOW = 0.6
 #: A refilling brigade holding this share of a full tank may be called out to an uncovered fire.
@@ -518,8 +520,8 @@ def _patrol(s: Situation, here: int) -> Command:
     """Head for the lookout that sees the most stale buildings per step of travel (rule 4).
 
     A brigade perceives only where each step ends, so lookouts within `LOCAL_REACH_STEPS` are weighed by
-    their true path length and re-chosen every step; a farther one (distance estimated from the straight
-    line) becomes a goal kept until reached or no longer worth the trip.
+    their true path length; farther ones by the straight line (times `DETOUR`). The goal is kept until it
+    is reached or no longer worth the trip.
     """
     tm, mem = s.map, s.memory
     if tm.lookouts.size == 0:
@@ -552,11 +554,8 @@ def _patrol(s: Situation, here: int) -> Command:
     if station and target == here:
         return _post(s, "patrol", None, Rest("watch from a lookout"), here)
     goal_id = int(tm.graph.ids[target])
-    if target in dist:
-        path = tm.walk_back(prev, target)
-    else:
-        path = tm.graph.path(s.me.area, goal_id)
-        mem.goal = goal_id
+    path = tm.walk_back(prev, target) if target in dist else tm.graph.path(s.me.area, goal_id)
+    mem.goal = goal_id
     if path is None or len(path) < 2:
         mem.goal = None
         tm.unreachable_lookout(best)
@@ -588,6 +587,11 @@ def _stale_weights(s: Situation) -> np.ndarray:
     # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
     # the near streets that re-age every few steps.
     weight = np.clip(age - REVISIT_STEPS, 0.0, float(STALE_CAP)) ** 2
+    burning = np.flatnonzero(on_fire(s.view.fieryness))
+    if burning.size:  # fires spread to their neighbours: look there first
+        st = tm.static
+        near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
+        weight[near] *= NEAR_FIRE_WEIGHT
     weight[~tm.static.inflammable | (s.view.fieryness == BURNT_OUT)] = 0.0
     _mask_mates_view(s, weight)
     return weight
