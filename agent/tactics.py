@@ -77,6 +77,8 @@ RANGE_MARGIN_MM = 500.0
 LOCAL_REACH_STEPS = 1.0
 #: Path length over straight-line distance assumed for farther lookouts.
 DETOUR = 1.3
+#: Extra path cost (mm) of fighting a fresh fire from an in-range spot that does not see it.
+NON_VANTAGE_PENALTY_MM = 40000.0
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
@@ -163,6 +165,7 @@ class Memory:
     refill_place: int | None = None
     target: int | None = None  # building id of the current fight/approach
     goal: int | None = None  # area id of the patrol goal
+    route: tuple[int, ...] = ()  # area ids from where the patrol started toward `goal`
     stuck_moves: int = 0
     last_command: Command | None = None
     last_xy: tuple[float, float] | None = None
@@ -225,6 +228,7 @@ class TacticalMap:
         cap = np.array([HEAT_CAPACITY.get(int(m), HEAT_CAPACITY[2]) for m in static.material], dtype=np.float64)
         self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
         self._vantage: dict[int, np.ndarray] = {}
+        self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
         # Patrol lookouts: road areas that see at least one inflammable building; flat (row, building) pairs.
@@ -268,6 +272,36 @@ class TacticalMap:
                     heapq.heappush(heap, (nd, v))
         return dist, prev
 
+    def route(self, start: int, goal: int) -> list[int] | None:
+        """Shortest path (area ids) between two area indices, by A* with the straight line as the bound:
+        a one-off query explores a corridor instead of the whole map."""
+        xy = self.graph.xy
+        gx, gy = xy[goal]
+
+        def h(k: int) -> float:
+            return math.hypot(xy[k, 0] - gx, xy[k, 1] - gy)
+
+        dist = {start: 0.0}
+        prev: dict[int, int] = {}
+        heap = [(h(start), start)]
+        out = self._out
+        done: set[int] = set()
+        while heap:
+            _, u = heapq.heappop(heap)
+            if u == goal:
+                return self.walk_back(prev, goal)
+            if u in done:
+                continue
+            done.add(u)
+            du = dist[u]
+            for v, w in out[u]:
+                nd = du + w
+                if nd < dist.get(v, math.inf):
+                    dist[v] = nd
+                    prev[v] = u
+                    heapq.heappush(heap, (nd + h(v), v))
+        return None
+
     def walk_back(self, prev: dict[int, int], target: int) -> list[int]:
         """Area ids from the search's start to `target`, from a `reach` result."""
         out = [target]
@@ -309,6 +343,50 @@ class TacticalMap:
             self.hopeless.add(int(b))
         return out
 
+    def approach(self, b: int) -> tuple[list[float], list[int]]:
+        """(cost, next area) toward the spots to fight building `b` from, for every area index: road areas
+        within extinguish range, a vantage at no extra cost and any other at `NON_VANTAGE_PENALTY_MM`, so a
+        fresh fire is hit soon and from where it stays in view when that costs little more (cached)."""
+        hit = self._approach.get(b)
+        if hit is not None:
+            return hit
+        g = self.graph
+        reach = float(self.fire.max_distance) - RANGE_MARGIN_MM
+        d = np.hypot(*(g.xy - self.static.building_xy[b]).T)
+        start = {int(k): NON_VANTAGE_PENALTY_MM for k in np.flatnonzero(~self.is_building_area & (d <= reach))}
+        start.update({int(k): 0.0 for k in self.vantage(b)})
+        n = len(g)
+        dist = [math.inf] * n
+        nxt = [-1] * n
+        heap = []
+        for k, c in start.items():
+            dist[k] = c
+            heap.append((c, k))
+        heapq.heapify(heap)
+        incoming = g._incoming
+        while heap:
+            du, v = heapq.heappop(heap)
+            if du > dist[v]:
+                continue
+            for u, w in incoming[v]:
+                nd = du + w
+                if nd < dist[u]:
+                    dist[u] = nd
+                    nxt[u] = v
+                    heapq.heappush(heap, (nd, u))
+        self._approach[b] = (dist, nxt)
+        return dist, nxt
+
+    def approach_path(self, here: int, b: int) -> list[int] | None:
+        dist, nxt = self.approach(b)
+        if not math.isfinite(dist[here]):
+            return None
+        out = [here]
+        while nxt[out[-1]] >= 0:
+            out.append(nxt[out[-1]])
+        ids = self.graph.ids
+        return [int(ids[k]) for k in out]
+
     def without_hopeless(self, view: FireView) -> FireView:
         """`view` with the fires we found no spot to see masked out (the strategy would pick them forever)."""
         if not self.hopeless:
@@ -324,6 +402,7 @@ class TacticalMap:
         """Area `area` did not show building `b` (the brigade stood off its centre, or a ray grazed a corner)."""
         self.bad_vantage.setdefault(b, set()).add(int(area))
         self._vantage.pop(b, None)
+        self._approach.pop(b, None)
 
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
         """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
@@ -442,15 +521,13 @@ def _choose_target(s: Situation) -> int | None:
 
 
 def _called_out(s: Situation) -> int | None:
-    """While refilling with a few shots in the tank: a fresh fire nobody nearer covers, or None."""
+    """While refilling with a few shots in the tank: a fire nobody nearer covers, or None. A brigade in a
+    refuge sees nothing, so a whole team refilling would otherwise wait there while the city burns."""
     if not s.chooser.rechoose or s.me.water < CALL_OUT_AT * s.config.tank_maximum:
         return None
     if not s.view.has_fire:
         return None
-    target = _choose_target(s)
-    if target is None or s.age(target) > FRESH_STEPS:
-        return None
-    return target
+    return _choose_target(s)  # a stale fire calls out one brigade to look (it needs one)
 
 
 def _should_top_up(s: Situation) -> bool:
@@ -490,10 +567,14 @@ def _fight(s: Situation, here: int, b: int) -> Command:
             return fallback
     if spots.size == 0:
         return _post(s, "rest", None, Rest(f"no spot to see {bid}"))
-    found = tm.graph.nearest(me.area, [int(tm.graph.ids[k]) for k in spots])
-    if found is None:
+    if fresh:
+        path = tm.approach_path(here, b)
+    else:
+        found = tm.graph.nearest(me.area, [int(tm.graph.ids[k]) for k in spots])
+        path = None if found is None else found[2]
+    if path is None or len(path) < 2:
         return _post(s, "rest", None, Rest("target unreachable"))
-    return _post(s, mode, b, Move(tuple(found[2]), reason=f"{mode} {bid}"))
+    return _post(s, mode, b, Move(tuple(path), reason=f"{mode} {bid}"))
 
 
 def _fire_within_reach(s: Situation, here: int) -> Command | None:
@@ -529,7 +610,7 @@ def _patrol(s: Situation, here: int) -> Command:
     weight = _stale_weights(s)
     goal = tm.area_index(mem.goal)
     if goal is not None and goal != here and weight[tm.sight.sees(goal)].sum() > 0:
-        path = tm.graph.path(s.me.area, mem.goal)
+        path = _follow(s, here, goal)
         if path is not None and len(path) > 1:
             return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
     mem.goal = None
@@ -554,13 +635,29 @@ def _patrol(s: Situation, here: int) -> Command:
     if station and target == here:
         return _post(s, "patrol", None, Rest("watch from a lookout"), here)
     goal_id = int(tm.graph.ids[target])
-    path = tm.walk_back(prev, target) if target in dist else tm.graph.path(s.me.area, goal_id)
     mem.goal = goal_id
+    if target in dist:
+        path = tm.walk_back(prev, target)
+        mem.route = tuple(path)
+    else:
+        path = _follow(s, here, target)
     if path is None or len(path) < 2:
         mem.goal = None
         tm.unreachable_lookout(best)
         return _post(s, "rest", None, Rest("nothing reachable to search"))
     return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), target)
+
+
+def _follow(s: Situation, here: int, goal: int) -> list[int] | None:
+    """The rest of the remembered route to area index `goal` if we are on it, else a new one."""
+    mem, tm = s.memory, s.map
+    goal_id = int(tm.graph.ids[goal])
+    route = mem.route
+    if route and route[-1] == goal_id and s.me.area in route:
+        return list(route[route.index(s.me.area):])
+    path = tm.route(here, goal)
+    mem.route = tuple(path) if path else ()
+    return path
 
 
 def _coverage_weights(s: Situation) -> np.ndarray:
