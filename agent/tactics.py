@@ -15,17 +15,20 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    a refilling brigade with a few shots left is called out when a fire nobody covers is in view.
 2. **Beliefs expire.** A building's state is only as recent as its last perception. Water goes only on a
    target seen within `FRESH_STEPS`, never from inside a building (a refuge sees almost nothing), and only
-   within the extinguish distance. Otherwise the brigade walks to a *vantage*: the nearest area from which
-   line of sight (`agent.sight`) shows the target within extinguish range. A vantage that did not show its
-   target is dropped for that building.
-3. **Divide the work.** A fire needs as many brigades as can cool it within a few steps (`brigades_needed`,
-   from its heat capacity and temperature, SIMULATION.md §1); a fire whose state is stale needs one (to look).
-   A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the strategy then
-   chooses again among the fires left (fixed rules only: a learner decides once). The nearest brigades fight
-   and the rest are handed the other fires, or patrol.
+   within the extinguish distance. A fresh target is approached by the nearest spot in range, preferring a
+   *vantage* (an area from which line of sight, `agent.sight`, shows the target) when it costs less than a
+   step more; a stale one is looked at from the nearest vantage before more water goes on it. A vantage that
+   did not show its target is dropped for that building; a fire left without any is no longer chosen.
+3. **Divide the work.** A fire needs as many brigades as can cool it within a step or two
+   (`brigades_needed`, from its heat capacity and temperature, SIMULATION.md §1); a stale fire needs one (to
+   look). A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the
+   strategy then chooses again among the fires left (fixed rules only: a learner decides once). The nearest
+   brigades fight and the rest are handed the other fires, or patrol.
 4. **Find fires early.** A brigade with nothing to fight patrols: it heads for the lookout area whose line of
-   sight covers the most *stale* buildings (not seen for `REVISIT_STEPS`) per step of travel, skipping what
-   mates already see or are heading to see, and keeps that goal until it is reached or no longer worth it.
+   sight covers the most *stale* buildings per step of travel (staleness squared, capped; next to a known
+   fire it counts `NEAR_FIRE_WEIGHT` times), skipping what mates see or are heading to see. On the test map
+   four brigades see every building again within 10 steps, half of them within 5. With everything seen
+   just now it stands at the lookout that sees most.
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
 """
 
@@ -49,8 +52,8 @@ TRAVEL_MM_PER_STEP = 40000.0
 STUCK_AFTER = 3
 #: A belief seen at most this many steps ago counts as current: water may go on it. Older: look first.
 FRESH_STEPS = 2
-#: A building not seen for more than this many steps is worth a patrol's look (the test map's fires reach
-#: a neighbour in about a dozen steps, so a 5–10 step revisit finds them before they spread).
+#: A building not seen for more than this many steps is worth a patrol's look. Fires reach a neighbour a
+#: median 12 steps after igniting (test map), and a free brigade has nothing better to do than look.
 REVISIT_STEPS = 1
 #: Staleness credited per building is capped here, so a far, long-unseen corner does not outweigh a near street.
 STALE_CAP = 40
@@ -73,7 +76,7 @@ TOP_UP_BELOW = 0.6
 CALL_OUT_AT = 0.4
 #: Range margin (mm) for vantage areas, so rounding never leaves a brigade a hair out of range.
 RANGE_MARGIN_MM = 500.0
-#: Lookouts within this many steps of walking are weighed by their path and re-chosen every step.
+#: Lookouts within this many steps of walking are weighed by their path length, farther ones by `DETOUR`.
 LOCAL_REACH_STEPS = 1.0
 #: Path length over straight-line distance assumed for farther lookouts.
 DETOUR = 1.3

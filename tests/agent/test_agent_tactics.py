@@ -303,3 +303,33 @@ def test_needed_brigades_grow_with_heat_capacity_and_temperature():
     low, high = tm.brigades_needed(i, 60.0, 12), tm.brigades_needed(i, 600.0, 12)
     assert 1 <= low < high <= 12
     assert tactics.TacticalMap.brigades_needed(tm, i, 600.0, 3) == 3  # never more than the team
+
+
+def test_a_refilling_brigade_is_called_out_to_look_at_a_stale_fire():
+    """Inside a refuge nothing is seen: a fire known from earlier calls one brigade with a few shots out."""
+    w = worlds.strip_world(water=1000)
+    b = Brigade(worlds.BRIGADE, w, make_strategy("extinguish_nearest_to_me"))
+    sense(w, 3, {106: 2}, me=(worlds.BRIGADE, 1))
+    b.decide(3)
+    assert b.refilling
+    sense(w, 20, me=(worlds.BRIGADE, 200), water=9000)
+    a = b.decide(20)
+    assert isinstance(a, Move) and a.reason == "verify 106" and not b.refilling
+
+
+def test_routes_are_shortest_paths_on_the_test_map(traces_dir):
+    import numpy as np
+
+    frames = read_trace(traces_dir / "test-firebrigade-1.jsonl.gz").frames
+    ok = next(m for m in (decode_message(f.payload) for f in frames if f.dir == "to_agent")
+              if isinstance(m, KAConnectOK))
+    w = WorldModel.from_connect_ok(ok)
+    tm = Brigade(ok.agent_id, w, Target(None)).map
+    g = w.graph
+    rng = np.random.default_rng(5)
+    for a, b in rng.integers(0, len(g), size=(40, 2)):
+        path = tm.route(int(a), int(b))
+        length = sum(float(np.hypot(*(g.xy[g.index[q]] - g.xy[g.index[p]]))) for p, q in zip(path, path[1:], strict=False))
+        assert path[0] == g.ids[a] and path[-1] == g.ids[b]
+        assert all(g.connected(p, q) for p, q in zip(path, path[1:], strict=False))
+        assert length == pytest.approx(g.distance(int(g.ids[a]), int(g.ids[b])))
