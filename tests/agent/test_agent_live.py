@@ -55,3 +55,50 @@ def test_brigades_fight_fires_on_the_real_kernel(tmp_path):
     put_out = [t for t, f in final.items() if f in (5, 6, 7)]
     print(f"fought {sorted(fought)}, final fieryness {final}, put out {put_out}")
     assert put_out, f"no building our brigades fought was put out: {final}"
+    # From the kernel's own game log: no water from inside a refuge, and (almost) none on a building that
+    # was not burning when the command was sent (the stale-belief lock of the 2026-12-17 diagnosis).
+    shots, blind, from_refuge = _extinguishes(Path(result.game_log))
+    print(f"extinguish commands {shots}, at non-burning targets {blind}, from inside a refuge {from_refuge}")
+    assert from_refuge == 0
+    assert blind <= 0.05 * shots + 1
+
+
+def _extinguishes(game_log: Path) -> tuple[int, int, int]:
+    """(extinguish commands the kernel kept, those at a building not on fire at the step's start, those sent
+    from inside a refuge), decoded from the game log. Each step logs the perceptions, then the commands, then
+    the step's changes, so the state read before a command is the one its sender acted on."""
+    from protocol import decode_changeset, decode_entities, iter_fields, schema
+    from protocol.messages import AKExtinguish, decode_message
+    from protocol.urn import EntityURN
+    from tools.kernel.gamelog import records
+
+    fieryness: dict[int, int] = {}
+    refuges: set[int] = set()
+    position: dict[int, int] = {}
+    shots = blind = from_refuge = 0
+    for number, payload in records(game_log):
+        fields = [(f, s, e) for f, _wt, s, e in iter_fields(payload, 0, len(payload))]
+        if number == 2:
+            for e in decode_entities([schema.EntityProto.FromString(payload[s:e]) for f, s, e in fields if f == 1]):
+                if e.urn == EntityURN.REFUGE:
+                    refuges.add(e.id)
+                if e.value(P.FIERYNESS) is not None:
+                    fieryness[e.id] = int(e.value(P.FIERYNESS))
+        elif number in (4, 6):  # a perception (own position) or the step's true changes
+            for f, s, e in fields:
+                if f == (3 if number == 4 else 2):
+                    for c in decode_changeset(schema.ChangeSetProto.FromString(payload[s:e])).changes:
+                        if number == 4 and c.urn == EntityURN.FIRE_BRIGADE and c.value(P.POSITION) is not None:
+                            position[c.id] = int(c.value(P.POSITION))
+                        if number == 6 and c.value(P.FIERYNESS) is not None:
+                            fieryness[c.id] = int(c.value(P.FIERYNESS))
+        elif number == 3:
+            for f, s, e in fields:
+                if f != 2:
+                    continue
+                msg = decode_message(payload[s:e])
+                if isinstance(msg, AKExtinguish):
+                    shots += 1
+                    blind += not 1 <= fieryness.get(msg.target, 0) <= 3
+                    from_refuge += position.get(msg.agent_id) in refuges
+    return shots, blind, from_refuge
