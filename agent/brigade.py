@@ -24,7 +24,7 @@ from typing import Any
 from agent import tactics
 from agent.decision import rules
 from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig, FireView
-from agent.sight import DEFAULT_RAY_COUNT, DEFAULT_VIEW_DISTANCE_MM, SightMap, Walls
+from agent.sight import DEFAULT_RAY_COUNT, DEFAULT_VIEW_DISTANCE_MM
 from agent.tactics import (  # noqa: F401  (the command types and limits, re-exported for callers)
     STUCK_AFTER,
     TRAVEL_MM_PER_STEP,
@@ -35,12 +35,11 @@ from agent.tactics import (  # noqa: F401  (the command types and limits, re-exp
     Rest,
 )
 from agent.world import WorldModel
-from protocol.urn import BUILDING_TYPES, PropertyURN
+from protocol.urn import PropertyURN
 
 log = logging.getLogger(__name__)
 
 Action = Command
-_BUILDING_CODES = frozenset(int(t) for t in BUILDING_TYPES)
 
 
 def to_message(action: Action, agent_id: int, time: int) -> Any:
@@ -76,16 +75,12 @@ def tactical_map(world: WorldModel) -> tactics.TacticalMap:
     g = world.graph
     ents = world.entities
     ids = [int(a) for a in g.ids]
-    edges = [ents[a].props.get(int(PropertyURN.EDGES)) or () for a in ids]
-    is_building = [ents[a].urn in _BUILDING_CODES for a in ids]
-    walls = Walls.build(edges, is_building)
-    area_building = tactics.np.array([world.static.index_of.get(a, -1) for a in ids], dtype=tactics.np.int64)
-    sight = SightMap.build(
-        walls, g.xy, area_building, world.static.n_buildings,
+    tm = tactics.TacticalMap.from_outlines(
+        world.static, ids, g.xy, [ents[a].props.get(int(PropertyURN.EDGES)) or () for a in ids],
+        world.refuge_ids, world.hydrant_ids, world.config.fire,
         view_distance=_config_int(world, "perception.los.max-distance", DEFAULT_VIEW_DISTANCE_MM),
-        ray_count=_config_int(world, "perception.los.ray-count", DEFAULT_RAY_COUNT),
+        ray_count=_config_int(world, "perception.los.ray-count", DEFAULT_RAY_COUNT), graph=g,
     )
-    tm = tactics.TacticalMap(world.static, g, sight, world.refuge_ids, world.hydrant_ids, world.config.fire)
     world._tactical_map = tm  # type: ignore[attr-defined]
     return tm
 

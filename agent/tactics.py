@@ -4,7 +4,9 @@ The decision module (a fixed rule or the learned policy) says *which* burning bu
 decides *how*, and what to do when no fight is needed. It is pure: no WorldModel, no protobuf, no sockets.
 A world hands it a `FireView` (what the team believes), the step at which each building was last perceived,
 the brigade's own state (`Me`), per-brigade memory (`Memory`) and the team's blackboard (`TeamBoard`), and
-gets back a `Command` with a reason.
+gets back a `Command` with a reason. A world drives it with one `TacticalMap` per map
+(`TacticalMap.from_outlines`: line of sight, vantages, lookouts), one `TeamBoard` per team, one `Memory` per
+brigade, and `decide(Situation(...))` once per brigade and step; `agent.brigade` does so for the kernel.
 
 Rules, in order (each one answers a failure measured on the real kernel, see the module's tests):
 
@@ -317,6 +319,27 @@ class TacticalMap:
         """Lookout `pos` cannot be reached from here: stop offering it (its buildings count for nothing)."""
         self.lookout_building = self.lookout_building[self.lookout_row != pos]
         self.lookout_row = self.lookout_row[self.lookout_row != pos]
+
+    @staticmethod
+    def from_outlines(static, area_ids: Sequence[int], area_xy: np.ndarray,
+                      edges: Sequence[Sequence[tuple[int, int, int, int, int]]], refuge_ids: Sequence[int],
+                      hydrant_ids: Sequence[int], fire: FireConfig, view_distance: float, ray_count: int,
+                      graph=None) -> TacticalMap:
+        """Build from plain map data, as any world has it: every area's id, centre and outline (edges as
+        (x0, y0, x1, y1, neighbour id or 0)); `graph` defaults to an `AreaGraph` over the same areas."""
+        from agent.sight import Walls
+        from agent.world import AreaGraph
+
+        xy = np.asarray(area_xy, dtype=np.float64).reshape(-1, 2)
+        if graph is None:
+            graph = AreaGraph(area_ids, xy, [[e[4] for e in es if e[4]] for es in edges])
+        index_of = static.index_of
+        area_building = np.array([index_of.get(int(a), -1) for a in graph.ids], dtype=np.int64)
+        by_id = dict(zip((int(a) for a in area_ids), edges, strict=True))
+        ordered = [by_id[int(a)] for a in graph.ids]
+        walls = Walls.build(ordered, area_building >= 0)
+        sight = SightMap.build(walls, graph.xy, area_building, static.n_buildings, view_distance, ray_count)
+        return TacticalMap(static, graph, sight, refuge_ids, hydrant_ids, fire)
 
     def area_index(self, area_id: int | None) -> int | None:
         return None if area_id is None else self.graph.index.get(int(area_id))
