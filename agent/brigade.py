@@ -24,7 +24,7 @@ from typing import Any
 from agent import tactics
 from agent.decision import rules
 from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig, FireView
-from agent.sight import DEFAULT_RAY_COUNT, DEFAULT_VIEW_DISTANCE_MM
+from agent.sight import DEFAULT_RAY_COUNT, DEFAULT_VIEW_DISTANCE_MM, SightMap
 from agent.tactics import (  # noqa: F401  (the command types and limits, re-exported for callers)
     STUCK_AFTER,
     TRAVEL_MM_PER_STEP,
@@ -75,14 +75,26 @@ def tactical_map(world: WorldModel) -> tactics.TacticalMap:
     g = world.graph
     ents = world.entities
     ids = [int(a) for a in g.ids]
+    view_distance = _config_int(world, "perception.los.max-distance", DEFAULT_VIEW_DISTANCE_MM)
+    ray_count = _config_int(world, "perception.los.ray-count", DEFAULT_RAY_COUNT)
+    key = (hash(g.ids.tobytes()), hash(g.xy.tobytes()), hash(world.static.building_ids.tobytes()),
+           view_distance, ray_count)
+    sight = _SIGHTS.get(key)
     tm = tactics.TacticalMap.from_outlines(
         world.static, ids, g.xy, [ents[a].props.get(int(PropertyURN.EDGES)) or () for a in ids],
         world.refuge_ids, world.hydrant_ids, world.config.fire,
-        view_distance=_config_int(world, "perception.los.max-distance", DEFAULT_VIEW_DISTANCE_MM),
-        ray_count=_config_int(world, "perception.los.ray-count", DEFAULT_RAY_COUNT), graph=g,
+        view_distance=view_distance, ray_count=ray_count, graph=g, sight=sight,
     )
+    if len(_SIGHTS) >= 4:
+        _SIGHTS.clear()
+    _SIGHTS[key] = tm.sight
     world._tactical_map = tm  # type: ignore[attr-defined]
     return tm
+
+
+#: Line of sight by map fingerprint: brigades that each keep their own world model (a radio team) share
+#: it instead of casting every area's rays once per brigade.
+_SIGHTS: dict[tuple, SightMap] = {}
 
 
 def team_board(world: WorldModel) -> tactics.TeamBoard:

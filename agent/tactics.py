@@ -324,9 +324,10 @@ class TacticalMap:
     def from_outlines(static, area_ids: Sequence[int], area_xy: np.ndarray,
                       edges: Sequence[Sequence[tuple[int, int, int, int, int]]], refuge_ids: Sequence[int],
                       hydrant_ids: Sequence[int], fire: FireConfig, view_distance: float, ray_count: int,
-                      graph=None) -> TacticalMap:
+                      graph=None, sight: SightMap | None = None) -> TacticalMap:
         """Build from plain map data, as any world has it: every area's id, centre and outline (edges as
-        (x0, y0, x1, y1, neighbour id or 0)); `graph` defaults to an `AreaGraph` over the same areas."""
+        (x0, y0, x1, y1, neighbour id or 0)); `graph` defaults to an `AreaGraph` over the same areas, and a
+        `sight` computed before for the same map is reused."""
         from agent.sight import Walls
         from agent.world import AreaGraph
 
@@ -335,10 +336,10 @@ class TacticalMap:
             graph = AreaGraph(area_ids, xy, [[e[4] for e in es if e[4]] for es in edges])
         index_of = static.index_of
         area_building = np.array([index_of.get(int(a), -1) for a in graph.ids], dtype=np.int64)
-        by_id = dict(zip((int(a) for a in area_ids), edges, strict=True))
-        ordered = [by_id[int(a)] for a in graph.ids]
-        walls = Walls.build(ordered, area_building >= 0)
-        sight = SightMap.build(walls, graph.xy, area_building, static.n_buildings, view_distance, ray_count)
+        if sight is None:
+            by_id = dict(zip((int(a) for a in area_ids), edges, strict=True))
+            walls = Walls.build([by_id[int(a)] for a in graph.ids], area_building >= 0)
+            sight = SightMap.build(walls, graph.xy, area_building, static.n_buildings, view_distance, ray_count)
         return TacticalMap(static, graph, sight, refuge_ids, hydrant_ids, fire)
 
     def area_index(self, area_id: int | None) -> int | None:
