@@ -151,6 +151,34 @@ class Brigade:
     def patrol_goal(self) -> int | None:
         return self.memory.goal
 
+    @property
+    def search_target(self) -> int | None:
+        """The area our patrol heads for (what a radio report tells mates we are about to see)."""
+        return self.memory.goal
+
+    def _board(self, time: int) -> tactics.TeamBoard:
+        """The team's blackboard; mates that post nothing on it (each with its own world model, as in a radio
+        team) are entered from what this world knows of them: position and water, and the patrol goal or fire
+        target they reported (`world.search_claims` / `world.fire_claims`, mate -> area / building id)."""
+        w = self.world
+        board = team_board(w)
+        searching = getattr(w, "search_claims", {})
+        fighting = getattr(w, "fire_claims", {})
+        for mate in self.team:
+            if mate == self.id:
+                continue
+            st = board.status.get(mate)
+            if st is not None and st.time >= time - 1 and st.mode != "heard":
+                continue  # it decided on this board itself
+            area = w.position_of(mate)
+            if area is None:
+                continue
+            target = self.map.static.index_of.get(int(fighting.get(mate, -1)))
+            goal = self.map.area_index(searching.get(mate))
+            board.post(mate, tactics.Status(time - 1, area, w.xy_of(mate), w.water_of(mate), "heard" if target is
+                                            None else "fight", target, goal))
+        return board
+
     # The whole decision for one step. Returns None before ignoreuntil (send nothing then).
     def decide(self, time: int) -> Action | None:
         w = self.world
@@ -197,7 +225,7 @@ class Brigade:
         situation = tactics.Situation(
             map=self.map, view=view, last_seen=w.last_seen, time=time,
             me=tactics.Me(self.id, position, w.xy_of(self.id), w.water_of(self.id)),
-            memory=self.memory, board=team_board(w), chooser=chooser,
+            memory=self.memory, board=self._board(time), chooser=chooser,
             refill_threshold=_refill_threshold(strategy, w.config.fire),
             refill_places=self.refill_places(), team_size=len(team),
         )

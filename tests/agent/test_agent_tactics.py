@@ -333,3 +333,19 @@ def test_routes_are_shortest_paths_on_the_test_map(traces_dir):
         assert path[0] == g.ids[a] and path[-1] == g.ids[b]
         assert all(g.connected(p, q) for p, q in zip(path, path[1:], strict=False))
         assert length == pytest.approx(g.distance(int(g.ids[a]), int(g.ids[b])))
+
+
+def test_mates_known_only_from_their_reports_share_the_work():
+    """A brigade with its own world model (radio team) counts a mate it heard of: the mate reported standing
+    at road 2 and fighting building 101, so the small fire is covered and this brigade patrols instead."""
+    w, ids = team_world(2)
+    me, mate = ids
+    sense(w, 5, {101: (1, 60)}, me=(me, 4))
+    heard = (Property.of(P.POSITION, 2), Property.of(P.X, 15000), Property.of(P.Y, 5000))
+    w.merge(ChangeSet(changes=(EntityChange(E.FIRE_BRIGADE, mate, heard),)))
+    w.fire_claims = {mate: 101}  # what the radio reported
+    b = Brigade(me, w, make_strategy("extinguish_nearest_to_me"), ids)
+    a = b.decide(5)
+    assert isinstance(a, Move) and a.reason.startswith("patrol")
+    w.fire_claims = {}  # the mate went quiet about its target: the fire is ours
+    assert b.decide(6).reason == "approach 101"
