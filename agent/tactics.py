@@ -84,6 +84,10 @@ LOCAL_REACH_STEPS = 1.0
 DETOUR = 1.3
 #: Extra path cost (mm) of fighting a fresh fire from an in-range spot that does not see it.
 NON_VANTAGE_PENALTY_MM = 40000.0
+#: With this many brigades or more, a fire never takes all of them while buildings go unseen: one patrols.
+KEEP_LOOKOUT_FROM = 4
+#: Steps a building may go unseen before a fight that would take the whole team leaves one brigade out.
+LOOKOUT_AFTER = 15
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
@@ -431,10 +435,14 @@ class TacticalMap:
         self._vantage.pop(b, None)
         self._approach.pop(b, None)
 
+    def water_needed(self, b: int, temperature: float) -> float:
+        """Water that cools burning building `b` below ignition, with two steps of burn gain on top."""
+        excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + 2.0 * BURN_GAIN_T
+        return excess * float(self.heat_capacity[b]) / WATER_ENERGY
+
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
         """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
-        excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + 2.0 * BURN_GAIN_T
-        water = excess * float(self.heat_capacity[b]) / WATER_ENERGY
+        water = self.water_needed(b, temperature)
         per_brigade = COOL_WITHIN_STEPS * float(self.fire.max_water_per_step)
         return int(min(max(1, math.ceil(water / per_brigade)), max(1, team)))
 
@@ -528,7 +536,19 @@ def _saturated(s: Situation, view: FireView) -> np.ndarray:
 def _needed(s: Situation, b: int) -> int:
     if s.age(b) > FRESH_STEPS:
         return 1  # only a look is needed before anything else
-    return s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
+    need = s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
+    if need >= s.team_size >= KEEP_LOOKOUT_FROM and _lookout_wanted(s):
+        need = s.team_size - 1  # one brigade keeps looking while the rest fight
+    return need
+
+
+def _lookout_wanted(s: Situation) -> bool:
+    """Some building has gone unseen for `LOOKOUT_AFTER` steps and no mate is patrolling."""
+    if any(st.mode == "patrol" for _, st in s.board.mates(s.me.id, s.time)):
+        return False
+    seen = np.maximum(s.last_seen, 0)  # never seen: unseen since the start
+    unseen = s.map.static.inflammable & (s.view.fieryness != BURNT_OUT) & (seen < s.time - LOOKOUT_AFTER)
+    return bool(unseen.any())
 
 
 def _choose_target(s: Situation) -> int | None:
@@ -554,7 +574,13 @@ def _called_out(s: Situation) -> int | None:
         return None
     if not s.view.has_fire:
         return None
-    return _choose_target(s)  # a stale fire calls out one brigade to look (it needs one)
+    target = _choose_target(s)  # a stale fire calls out one brigade to look (it needs one)
+    if target is None or s.age(target) > FRESH_STEPS:
+        return target
+    # A fresh one only if our water finishes it: short trips with a few shots each spend the team's time
+    # walking between the refuge and a fire too big for them.
+    need = s.map.water_needed(target, float(s.view.temperature[target]))
+    return target if need <= s.me.water else None
 
 
 def _should_top_up(s: Situation) -> bool:

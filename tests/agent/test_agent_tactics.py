@@ -349,3 +349,21 @@ def test_mates_known_only_from_their_reports_share_the_work():
     assert isinstance(a, Move) and a.reason.startswith("patrol")
     w.fire_claims = {}  # the mate went quiet about its target: the fire is ours
     assert b.decide(6).reason == "approach 101"
+
+
+def test_a_fight_for_the_whole_team_leaves_one_brigade_looking_out():
+    ents = worlds.strip_entities(area_101=2000)
+    ids = [worlds.BRIGADE + k for k in range(4)]
+    ents += [worlds.brigade(i, 1, (5000, 5000), 15000) for i in ids[1:]]
+    w = WorldModel.from_entities(ents, worlds.config())
+    strategy = make_strategy("extinguish_nearest_to_me")
+    team = [Brigade(i, w, strategy, ids) for i in ids]
+    sense(w, 3, {106: 0})  # 106 seen once, then not for a long while
+    t = 30
+    for b in ids:
+        sense(w, t, me=(b, 1))
+    sense(w, t, {101: (2, 400)})
+    actions = [b.decide(t) for b in team]
+    fighting = [a for a in actions if isinstance(a, Extinguish)]
+    assert len(fighting) == 3
+    assert sum(isinstance(a, Move) and a.reason.startswith("patrol") for a in actions) == 1
