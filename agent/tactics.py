@@ -82,6 +82,8 @@ RANGE_MARGIN_MM = 500.0
 LOCAL_REACH_STEPS = 1.0
 #: Path length over straight-line distance assumed for farther lookouts.
 DETOUR = 1.3
+#: Patrol score of a lookout nearer to a mate than to us (the mate's part of the city), against 1.
+MATES_LOOKOUT_FACTOR = 0.25
 #: Extra path cost (mm) of fighting a fresh fire from an in-range spot that does not see it.
 NON_VANTAGE_PENALTY_MM = 40000.0
 #: With this many brigades or more, a fire never takes all of them while buildings go unseen: one patrols.
@@ -679,6 +681,11 @@ def _patrol(s: Situation, here: int) -> Command:
     for pos, d in local:
         steps[pos] = d / TRAVEL_MM_PER_STEP
     score = value / (1.0 + steps)
+    mates = np.array([st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None], dtype=np.float64)
+    if mates.size:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
+        d_me = np.einsum("ij,ij->i", tm.lookout_xy - xy, tm.lookout_xy - xy)
+        d_mate = ((tm.lookout_xy[:, None, :] - mates.reshape(-1, 2)[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+        score[d_mate < d_me] *= MATES_LOOKOUT_FACTOR
     if here in tm.lookout_pos and not station:
         score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
     best = int(np.argmax(score))
