@@ -83,7 +83,6 @@ from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
 from sim_lite.env import EpisodeResult, FireEnv, run_episode
 from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
-from sim_lite.ignition import ignitable
 from sim_lite.procgen import CityOptions, generate_city
 
 log = logging.getLogger(__name__)
@@ -111,6 +110,13 @@ class Hyperparameters:
 
     def to_json(self) -> dict:
         return dict(self.__dict__)
+
+
+# The paper's values (seed §5.1) and the shipped table's recipe (qtables/pretrained.npz, README "Results"):
+# the same but γ 0.99, which did better than the paper's 0.5 on tuning cases 200–229. `firebrigade train`
+# defaults to RECIPE; `--paper-defaults` gives PAPER.
+PAPER = Hyperparameters()
+RECIPE = replace(PAPER, gamma=0.99)
 
 
 @dataclass(frozen=True)
@@ -296,19 +302,21 @@ class LessonMap:
     variant: int = 0
 
     def env(self) -> FireEnv:
-        """An env of this city with the placement as its scenario (the env reads the scenario when built,
-        so several placements can share one `City` and its cached fire precomputation)."""
+        """An env of this city with the placement as its scenario, handed to the env (the shared `City` is not
+        changed, so several placements share it and its cached fire precomputation). Fires of later steps are
+        the env's staged ignitions (`FireEnv(ignite_at=...)`)."""
         city, placement = self.city, self.placement
         ids = city.building_ids
         first = dict(placement.ignite_at).get(0, ())
-        city.scenario = replace(
+        scenario = replace(
             city.scenario,
             fires=tuple(int(ids[b]) for b in first),
             civilians=tuple(int(ids[c]) for c in placement.civilians),
             fire_brigades=tuple(int(city.road_ids[r]) for r in placement.brigade_roads),
         )
-        return make_env(city, n_brigades=self.spec.n_brigades, fire_config=self.spec.fire_config(),
-                        steps=self.spec.steps)
+        late = {d: list(v) for d, v in placement.ignite_at if d > 0}
+        return make_env(city, scenario=scenario, n_brigades=self.spec.n_brigades,
+                        fire_config=self.spec.fire_config(), steps=self.spec.steps, ignite_at=late or None)
 
 
 def training_city_options(blocks: tuple[int, int]) -> CityOptions:
@@ -486,22 +494,11 @@ class HeldStrategy:
 
 def play_episode(lesson_map: LessonMap, strategy: Any, seed: int) -> EpisodeResult:
     """One episode of a lesson map with a strategy or a learning `QPolicy` (`sim_lite.env.run_episode`),
-    plus the lesson's staged start: fires listed for step d > 0 are lit just before step d, and before
-    `hold_until` the brigades neither act nor learn."""
-    placement = lesson_map.placement
-    env = lesson_map.env()
-    late = {d: np.asarray(v, dtype=np.int64) for d, v in placement.ignite_at if d > 0}
-
-    def ignite_late(view: Any, info: dict) -> None:
-        idx = late.get(view.time + 1)
-        if idx is not None:
-            idx = idx[ignitable(view.fieryness[idx], env.city.inflammable[idx])]
-            if idx.size:
-                env.fire.ignite(idx)
-
-    hold = placement.hold_until
+    plus the lesson's staged start: fires listed for step d > 0 are lit just before step d (the env's
+    `ignite_at`), and before `hold_until` the brigades neither act nor learn."""
+    hold = lesson_map.placement.hold_until
     played = HeldStrategy(strategy, hold) if hold > 0 else strategy
-    return run_episode(env, played, seed, on_step=ignite_late if late else None)
+    return run_episode(lesson_map.env(), played, seed)
 
 
 def episode_score(result: EpisodeResult) -> float:
@@ -574,6 +571,14 @@ class LessonResult:
             "validations": [[e, round(v, 6)] for e, v in self.validations],
             "kept_table_of_episode": self.kept,
         }
+
+    @staticmethod
+    def from_json(data: dict, rows: Sequence[dict]) -> LessonResult:
+        """A finished lesson back from `to_json` and its episodes' CSV rows (a training checkpoint)."""
+        return LessonResult(lesson_spec(int(data["lesson"])), [EpisodeRecord(**r) for r in rows],
+                            data["converged_at"], float(data["final_score"]), float(data["seconds"]),
+                            [(int(e), float(v)) for e, v in data.get("validations", [])],
+                            data.get("kept_table_of_episode"))
 
 
 EpisodeCallback = Callable[[EpisodeRecord], None]
@@ -697,16 +702,22 @@ def train_curriculum(
     on_episode: EpisodeCallback | None = None,
     on_lesson_start: Callable[[LessonSpec], None] | None = None,
     on_lesson_done: Callable[[CurriculumResult], None] | None = None,
+    done: Sequence[LessonResult] = (),
 ) -> CurriculumResult:
-    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4)."""
+    """Train lesson after lesson, each starting from the previous lesson's table (seed §4.4).
+
+    `done`: lessons already trained (a resumed checkpoint; `table` is then the table they left): they are
+    kept in the result and not played again. Each lesson draws its maps and exploration from (seed, lesson)
+    alone, so a resumed curriculum ends with the same table as an uninterrupted one."""
     hyper = hyper or Hyperparameters()
     rule = rule or Convergence()
     table = table if table is not None else QTable.zeros()
     table.reward = reward_reading(hyper.reward).name  # QPolicy learns with the table's reading
     previous = table.provenance or None
-    started = time.perf_counter()
-    results: list[LessonResult] = []
-    next_episode = 1
+    results: list[LessonResult] = list(done)
+    started = time.perf_counter() - sum(r.seconds for r in results)
+    next_episode = 1 + sum(len(r.episodes) for r in results)
+    finished = {r.spec.number for r in results}
 
     def snapshot() -> CurriculumResult:
         seconds = time.perf_counter() - started
@@ -726,6 +737,8 @@ def train_curriculum(
         return CurriculumResult(table, list(results), int(seed), seconds, hyper, rule)
 
     for k, number in enumerate(lessons):
+        if number in finished:
+            continue
         spec = lesson_spec(number)
         if on_lesson_start is not None:
             on_lesson_start(spec)
