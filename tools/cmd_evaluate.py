@@ -17,9 +17,10 @@ from pathlib import Path
 
 from agent.decision.strategies import STRATEGY_NAMES
 from sim_lite.gml import MapError
-from tools import datapaths, evaluation
+from tools import datapaths, evaluation, executor
 from tools.cli import UsageError, interruptible, load_qtable
 from tools.progress import StatusLine
+from tools.training import TRAINING_PROFILE
 
 
 def default_qtable() -> Path:
@@ -57,6 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
                         "see `firebrigade evaluate --live --help` for its options")
+    executor.add_executor_arguments(p, what="cases")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--map: {exc}") from None
     table = None
     if not args.no_qtable:
-        table = load_qtable(args.qtable or default_qtable())
+        table = load_qtable(args.qtable or default_qtable(), profile=TRAINING_PROFILE)  # sim_lite's world
     scenarios = list(args.scenarios) if args.scenarios else list(evaluation.DEFAULT_SCENARIOS)
     scenarios += [f"{d.name}-{layout}" for d in args.map for layout in evaluation.LAYOUTS
                   if f"{d.name}-{layout}" not in scenarios]
@@ -88,12 +90,12 @@ def run(args: argparse.Namespace) -> int:
         names.remove(evaluation.QTABLE)
 
     total = len(scenarios) * args.seeds
-    done = [0]
     status = StatusLine(not args.quiet)
     journal = _journal(args, table, scenarios, names)
+    progress = executor.TaskProgress("evaluate", total, status)
+    progress.skipped = len(journal.units)  # finished by an earlier run: resumed, not played again
 
-    def on_case(case: evaluation.Case, outcomes: list) -> None:
-        done[0] += 1
+    def on_case(case: evaluation.CaseRef, outcomes: list) -> None:
         key = _case_key(case)
         if key not in journal.units:
             journal.add(key, [{"strategy": o.strategy, "seed": o.seed, "score": o.score} for o in outcomes])
@@ -101,10 +103,9 @@ def run(args: argparse.Namespace) -> int:
         leaders = [o.strategy for o in outcomes if o.score == top]
         best = (f"all {len(leaders)} strategies tie at {top:.3f}" if len(leaders) == len(outcomes)
                 else f"best {', '.join(leaders)} {top:.3f}")
-        status.show(f"evaluate [{done[0]:4d}/{total}] {case.scenario} seed {case.seed}: {best}",
-                    force=done[0] == total)
+        status.show(f"evaluate {case.scenario} seed {case.seed}: {best}", force=True)
 
-    def finished(case: evaluation.Case) -> list | None:
+    def finished(case: evaluation.CaseRef) -> list | None:
         rows = journal.units.get(_case_key(case))
         if rows is None:
             return None
@@ -112,22 +113,13 @@ def run(args: argparse.Namespace) -> int:
                 for r in rows]
 
     pictures: list[Path] = []
-
-    def on_end(case: evaluation.Case, strategy: str, env) -> None:
-        if args.png_dir is None or case.index != args.first_seed:
-            return
-        from sim_lite.render import render_city
-
-        path = args.png_dir / f"{case.scenario}-{strategy}.png"
-        render_city(case.city, env.last_view, path,
-                    title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
-        pictures.append(path)
-
+    pool = None
     try:
+        pool = executor.executor_from(args, progress)
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
                                  extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
-                                 on_case=on_case, on_end=on_end, finished=finished)
-    except (MapError, FileNotFoundError, ValueError) as exc:
+                                 on_case=on_case, png_dir=args.png_dir, executor=pool, finished=finished)
+    except (MapError, FileNotFoundError, ValueError, executor.ExecutorError, executor.TaskError) as exc:
         journal.close(complete=False)
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
@@ -138,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
         return 130
     finally:
-        status.end()
+        if pool is not None:
+            pool.close()
+        progress.end()
     if args.out is not None:
         from agent.atomic import atomic_write
 
@@ -147,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
     if args.png_dir is not None:
         from tools import plots
 
+        pictures += [args.png_dir / f"{sc}-{st}.png" for sc in scenarios for st in names]
         for sc in scenarios:
             rows = [(st, *_ci(ev.summary(sc, st))) for st in names]
             pictures.append(plots.score_bars(args.png_dir / f"{sc}-scores.png", sc, rows))
@@ -167,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _case_key(case: evaluation.Case) -> str:
+def _case_key(case: evaluation.CaseRef) -> str:
     return f"{case.scenario}/{case.index}"
 
 
