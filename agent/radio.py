@@ -264,6 +264,10 @@ class Radio:
             w.search_claims[mate] = report.search
         else:
             w.search_claims.pop(mate, None)
+        if report.target:
+            w.fire_claims[mate] = report.target
+        else:
+            w.fire_claims.pop(mate, None)
         return sum(w.merge_report(s.building, s.fieryness, s.temperature, time) for s in report.sightings)
 
     # ----- speaking

@@ -397,6 +397,8 @@ class WorldModel:
         self.last_seen = np.full(n, NEVER_SEEN, dtype=np.int64)
         # brigade id -> building it is searching toward (shared by the team so mates spread apart).
         self.search_claims: dict[int, int] = {}
+        # brigade id -> building it fights, as a mate reported it over the radio (so the team divides fires).
+        self.fire_claims: dict[int, int] = {}
         for i, b in enumerate(b_ids):
             self._sync_building(i, ents[b])
 

@@ -128,6 +128,7 @@ def test_a_mate_learns_a_fire_it_cannot_see():
     assert (wb.fieryness[i], wb.temperature[i], wb.last_seen[i]) == (2, 400.0, 5)
     assert wb.water_of(worlds.BRIGADE) == 15000 and wb.position_of(worlds.BRIGADE) == 1
     assert rb.mates[worlds.BRIGADE][1].target == 101
+    assert wb.fire_claims == {worlds.BRIGADE: 101}  # the tactics divide fires by what mates say they fight
     # An older report never overwrites what B saw itself later.
     own = _sense(worlds.OTHER_BRIGADE, 7, {101: (5, 80)})
     wb.merge_sense(own)
@@ -148,6 +149,7 @@ def test_search_claims_and_positions_come_over_the_radio():
     wb.merge_sense(own)
     rb.hear(own)
     assert worlds.BRIGADE not in wb.search_claims  # A stopped searching
+    assert worlds.BRIGADE not in wb.fire_claims  # ... and fights nothing
     assert wb.position_of(worlds.BRIGADE) == 2
     # Not in view: the report moves A back where it says it is.
     rb.hear(_sense(worlds.OTHER_BRIGADE, 7, {}, hearing=[speak]))
