@@ -29,10 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from protocol import decode_changeset, decode_entities, iter_fields, read_varint, schema
+from protocol import decode_changeset, iter_fields, read_varint, schema
 from protocol.errors import ProtocolError
 from protocol.messages import AKExtinguish, decode_message
-from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
+from protocol.urn import EntityURN, PropertyURN
 from sim_lite.score import Scorer
 
 log = logging.getLogger(__name__)
@@ -157,7 +157,7 @@ _UPDATE = 6
 def kernel_series(game_log: Path) -> Series:
     """The figures after every logged step of a kernel run, from its game log."""
     from tools.kernel.errors import KernelRunError
-    from tools.kernel.gamelog import records
+    from tools.kernel.gamelog import initial_world, records
 
     fier: np.ndarray | None = None
     index: dict[int, int] = {}
@@ -168,17 +168,9 @@ def kernel_series(game_log: Path) -> Series:
     try:
         for number, payload in records(Path(game_log)):
             if number == _INITIAL_CONDITIONS:
-                protos = [schema.EntityProto.FromString(payload[s:e])
-                          for f, _wt, s, e in iter_fields(payload, 0, len(payload)) if f == 1]
-                entities = decode_entities(protos)
-                buildings = [e for e in entities if e.urn in BUILDING_TYPES
-                             and e.value(PropertyURN.BUILDING_AREA_TOTAL) is not None]
-                index = {b.id: i for i, b in enumerate(buildings)}
-                fier = np.array([int(b.value(PropertyURN.FIERYNESS, 0)) for b in buildings], dtype=np.int64)
-                area = np.array([int(b.value(PropertyURN.BUILDING_AREA_TOTAL)) for b in buildings], dtype=np.float64)
-                imp = np.array([int(b.value(PropertyURN.IMPORTANCE, 1)) for b in buildings], dtype=np.float64)
-                scorer = Scorer(area, imp)
-                water = {e.id: int(e.value(PropertyURN.WATER_QUANTITY, 0)) for e in entities
+                world = initial_world(payload)
+                index, fier, scorer = world.index, world.fieryness, world.scorer
+                water = {e.id: int(e.value(PropertyURN.WATER_QUANTITY, 0)) for e in world.entities
                          if e.urn == EntityURN.FIRE_BRIGADE}
             elif number == _COMMAND:
                 time, n = 0, 0

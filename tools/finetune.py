@@ -54,6 +54,7 @@ from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable, QTableError
 from agent.decision.sarsa import Sarsa
 from sim_lite.world_profile import check_played_in
+from tools.executor import format_duration
 
 log = logging.getLogger(__name__)
 
@@ -342,17 +343,6 @@ class Progress:
         prefix = "\r\x1b[K" if self.tty else ""
         self.stream.write(prefix + text + "\n")
         self.stream.flush()
-
-
-def format_duration(seconds: float) -> str:
-    s = int(round(seconds))
-    if s < 60:
-        return f"{s}s"
-    m, s = divmod(s, 60)
-    if m < 60:
-        return f"{m}m{s:02d}s"
-    h, m = divmod(m, 60)
-    return f"{h}h{m:02d}m"
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -80,6 +80,30 @@ def records(path: Path) -> Iterator[tuple[int, bytes]]:
             raise KernelRunError(f"{path}: malformed log record at byte {pos}: {exc}") from None
 
 
+@dataclass
+class InitialWorld:
+    """The game log's initial conditions: every entity, and the scored buildings with their start state."""
+
+    entities: list[Any]
+    index: dict[int, int]  # building id -> position in the arrays below
+    fieryness: np.ndarray
+    scorer: Scorer
+
+
+def initial_world(payload: bytes) -> InitialWorld:
+    """Decode an initial-conditions record: the buildings the score counts (those with a total area)."""
+    protos = [schema.EntityProto.FromString(payload[s:e])
+              for f, _wt, s, e in iter_fields(payload, 0, len(payload)) if f == 1]
+    entities = decode_entities(protos)
+    buildings = [e for e in entities if e.urn in BUILDING_TYPES
+                 and e.value(PropertyURN.BUILDING_AREA_TOTAL) is not None]
+    area = np.array([int(b.value(PropertyURN.BUILDING_AREA_TOTAL)) for b in buildings], dtype=np.float64)
+    importance = np.array([int(b.value(PropertyURN.IMPORTANCE, 1)) for b in buildings], dtype=np.float64)
+    return InitialWorld(entities, {b.id: i for i, b in enumerate(buildings)},
+                        np.array([int(b.value(PropertyURN.FIERYNESS, 0)) for b in buildings], dtype=np.int64),
+                        Scorer(area, importance))
+
+
 def replay_scores(path: Path) -> list[StepScore]:
     """The legacy score and its terms after every step of the logged run."""
     fieryness: np.ndarray | None = None
@@ -89,17 +113,9 @@ def replay_scores(path: Path) -> list[StepScore]:
     out: list[StepScore] = []
     for number, payload in records(path):
         if number == _INITIAL_CONDITIONS:
-            protos = [schema.EntityProto.FromString(payload[s:e])
-                      for f, _wt, s, e in iter_fields(payload, 0, len(payload)) if f == 1]
-            entities = decode_entities(protos)
-            buildings = [e for e in entities if e.urn in BUILDING_TYPES
-                         and e.value(PropertyURN.BUILDING_AREA_TOTAL) is not None]
-            index = {b.id: i for i, b in enumerate(buildings)}
-            fieryness = np.array([int(b.value(PropertyURN.FIERYNESS, 0)) for b in buildings], dtype=np.int64)
-            area = np.array([int(b.value(PropertyURN.BUILDING_AREA_TOTAL)) for b in buildings], dtype=np.float64)
-            importance = np.array([int(b.value(PropertyURN.IMPORTANCE, 1)) for b in buildings], dtype=np.float64)
-            scorer = Scorer(area, importance)
-            hp = {e.id: int(e.value(PropertyURN.HP, 10000)) for e in entities if e.urn == EntityURN.CIVILIAN}
+            world = initial_world(payload)
+            index, fieryness, scorer = world.index, world.fieryness, world.scorer
+            hp = {e.id: int(e.value(PropertyURN.HP, 10000)) for e in world.entities if e.urn == EntityURN.CIVILIAN}
         elif number == _UPDATE and fieryness is not None and scorer is not None:
             time, changes = 0, None
             for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
