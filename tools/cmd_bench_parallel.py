@@ -33,7 +33,8 @@ SCENARIOS = ("heldout-3fires", "heldout-4fires", "test-3fires", "test-4fires")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=2, help="workers of the parallel run (default 2)")
-    p.add_argument("--seeds", type=int, default=6, help="cases per scenario offline (default 6)")
+    p.add_argument("--seeds", type=int, default=20,
+                   help="cases per scenario offline (default 20: enough work that starting the pool does not dominate)")
     p.add_argument("--live", action="store_true", help="also time live test-map kernel runs")
     p.add_argument("--runs", type=int, default=2, help="live kernel runs per side (default 2)")
     p.add_argument("--rcrs-home", type=Path, default=os.environ.get("RCRS_HOME"),
