@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from protocol import decode_changeset, iter_fields, read_varint, schema
+from protocol import iter_fields, read_varint
 from protocol.errors import ProtocolError
 from protocol.messages import AKExtinguish, decode_message
 from protocol.urn import EntityURN, PropertyURN
@@ -157,7 +157,7 @@ _UPDATE = 6
 def kernel_series(game_log: Path) -> Series:
     """The figures after every logged step of a kernel run, from its game log."""
     from tools.kernel.errors import KernelRunError
-    from tools.kernel.gamelog import initial_world, records
+    from tools.kernel.gamelog import initial_world, records, update_record
 
     fier: np.ndarray | None = None
     index: dict[int, int] = {}
@@ -181,12 +181,7 @@ def kernel_series(game_log: Path) -> Series:
                         n += 1
                 extinguish[int(time)] = extinguish.get(int(time), 0) + n
             elif number == _UPDATE and fier is not None and scorer is not None:
-                time, changes = 0, None
-                for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
-                    if f == 1:
-                        time = read_varint(payload, s, e)[0]
-                    elif f == 2:
-                        changes = decode_changeset(schema.ChangeSetProto.FromString(payload[s:e]))
+                time, changes = update_record(payload)
                 lost = 0
                 if changes is not None:
                     for c in changes.changes:

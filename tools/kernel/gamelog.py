@@ -104,6 +104,17 @@ def initial_world(payload: bytes) -> InitialWorld:
                         Scorer(area, importance))
 
 
+def update_record(payload: bytes) -> tuple[int, Any]:
+    """An update record's step and its change set (None when the record holds none)."""
+    time, changes = 0, None
+    for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
+        if f == 1:
+            time = read_varint(payload, s, e)[0]
+        elif f == 2:
+            changes = decode_changeset(schema.ChangeSetProto.FromString(payload[s:e]))
+    return time, changes
+
+
 def replay_scores(path: Path) -> list[StepScore]:
     """The legacy score and its terms after every step of the logged run."""
     fieryness: np.ndarray | None = None
@@ -117,12 +128,7 @@ def replay_scores(path: Path) -> list[StepScore]:
             index, fieryness, scorer = world.index, world.fieryness, world.scorer
             hp = {e.id: int(e.value(PropertyURN.HP, 10000)) for e in world.entities if e.urn == EntityURN.CIVILIAN}
         elif number == _UPDATE and fieryness is not None and scorer is not None:
-            time, changes = 0, None
-            for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
-                if f == 1:
-                    time = read_varint(payload, s, e)[0]
-                elif f == 2:
-                    changes = decode_changeset(schema.ChangeSetProto.FromString(payload[s:e]))
+            time, changes = update_record(payload)
             if changes is not None:
                 for c in changes.changes:
                     if c.id in index:
