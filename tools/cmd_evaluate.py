@@ -127,9 +127,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         status.end()
-        journal.close(complete=False)
-        kept = (f"{len(journal.units)} finished cases are in {journal.path}; continue with the same options and "
-                "--resume") if journal.units else "no case had finished"
+        kept = journal.interrupted(f"{len(journal.units)} finished cases are", "no case had finished")
         print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
         return 130
     finally:

@@ -83,9 +83,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         status.end()
-        journal.close(complete=False)
-        kept = (f"seeds {', '.join(sorted(journal.units, key=int))} are finished in {journal.path}; continue with "
-                "the same options and --resume") if journal.units else "no seed had finished"
+        kept = journal.interrupted(f"seeds {', '.join(sorted(journal.units, key=int))} are finished",
+                                   "no seed had finished")
         print(f"firebrigade: interrupted ({kept})", file=sys.stderr)
         return 130
     finally:

@@ -79,6 +79,14 @@ class Journal:
     def exists(self) -> bool:
         return self._fh is not None
 
+    def interrupted(self, finished: str, none: str) -> str:
+        """Close the journal kept for a resume and say what it holds: `finished` names the finished units
+        (it reads on with "... in PATH"), `none` is said when nothing had finished."""
+        self.close(complete=False)
+        if not self.units:
+            return none
+        return f"{finished} in {self.path}; continue with the same options and --resume"
+
     def close(self, *, complete: bool) -> None:
         """Close; a complete run removes its journal (its output is written)."""
         if self._fh is not None:
