@@ -133,6 +133,7 @@ class Brigade:
         self.stats = BrigadeStats()
         self.last_view: FireView | None = None
         self.map = tactical_map(world)  # built at connect time, not in the first step's think time
+        self._heard: dict[int, tactics.Status] = {}  # mate -> the status we entered for it from its reports
 
     # Kept for callers that read the brigade's state.
     @property
@@ -156,27 +157,37 @@ class Brigade:
         """The area our patrol heads for (what a radio report tells mates we are about to see)."""
         return self.memory.goal
 
+    @property
+    def mode(self) -> str | None:
+        """What we did this step, as the tactics posted it (fight, approach, verify, patrol, refill, rest)."""
+        st = team_board(self.world).status.get(self.id)
+        return None if st is None else st.mode
+
     def _board(self, time: int) -> tactics.TeamBoard:
         """The team's blackboard; mates that post nothing on it (each with its own world model, as in a radio
-        team) are entered from what this world knows of them: position and water, and the patrol goal or fire
-        target they reported (`world.search_claims` / `world.fire_claims`, mate -> area / building id)."""
+        team) are entered from what this world knows of them: position and water, and the patrol goal, fire
+        target and mode they reported (`world.search_claims` / `fire_claims` / `mode_claims`)."""
         w = self.world
         board = team_board(w)
         searching = getattr(w, "search_claims", {})
         fighting = getattr(w, "fire_claims", {})
+        doing = getattr(w, "mode_claims", {})
         for mate in self.team:
             if mate == self.id:
                 continue
             st = board.status.get(mate)
-            if st is not None and st.time >= time - 1 and st.mode != "heard":
+            if st is not None and st.time >= time - 1 and st is not self._heard.get(mate):
                 continue  # it decided on this board itself
             area = w.position_of(mate)
             if area is None:
                 continue
             target = self.map.static.index_of.get(int(fighting.get(mate, -1)))
             goal = self.map.area_index(searching.get(mate))
-            board.post(mate, tactics.Status(time - 1, area, w.xy_of(mate), w.water_of(mate), "heard" if target is
-                                            None else "fight", target, goal))
+            # A mate that did not say what it does (an older report) fights what it claims.
+            mode = doing.get(mate) or ("heard" if target is None else "fight")
+            self._heard[mate] = heard = tactics.Status(time - 1, area, w.xy_of(mate), w.water_of(mate), mode,
+                                                       target, goal)
+            board.post(mate, heard)
         return board
 
     # The whole decision for one step. Returns None before ignoreuntil (send nothing then).

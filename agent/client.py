@@ -354,7 +354,7 @@ async def _sense_loop(conn: _Connection, brigade: Brigade, team: _Team, result: 
                 # After the action, whose think-time deadline matters most; the kernel's collector polls every
                 # 100 ms once all have acted, and the think time bounds it, so talk sent now still counts.
                 for command in radio.commands(t, msg, getattr(brigade, "search_target", None),
-                                              getattr(brigade, "target", None)):
+                                              getattr(brigade, "target", None), getattr(brigade, "mode", None)):
                     await conn.send(command)
             if spent * 1000.0 > world.config.think_time_ms / 2:
                 log.info("brigade %d: step %d took %.0f ms of the %d ms think time", brigade.id, t, spent * 1000.0,

@@ -21,8 +21,8 @@ The payload (`encode_report` / `decode_report`) is a compact varint record built
 helpers:
 
     version (1 byte, `VERSION`)
-    position area id, x / 100, y / 100 (mm / 100 = 10 cm), water, search-target building, fire target
-        (varints; 0 = none or unknown)
+    position area id, x / 100, y / 100 (mm / 100 = 10 cm), water, search-target building, fire target,
+        mode (the tactics' `Status.mode`, an index into `MODES`) (varints; 0 = none or unknown)
     number of building entries (varint), then per entry, sorted by id:
         id − previous id (varint; the first one absolute), a byte ``fieryness | 0x10 if a temperature
         follows``, and the temperature (varint) if flagged
@@ -42,7 +42,11 @@ from protocol.urn import BUILDING_TYPES, EntityURN, PropertyURN
 
 log = logging.getLogger(__name__)
 
-VERSION = 1
+VERSION = 2
+#: What a brigade says it is doing (`agent.tactics.Status.mode`), by its index on the wire; 0: not said.
+#: Mates divide fires, stagger refills and keep a lookout by these, as the brigades of a shared team do.
+MODES = ("", "fight", "approach", "verify", "patrol", "refill", "rest")
+_MODE_CODE = {name: i for i, name in enumerate(MODES) if name}
 #: Steps a changed building state is repeated in our reports (a message may be dropped or emptied).
 REPEAT_CHANGES = 3
 #: Steps of silence on our channel after which we subscribe again.
@@ -79,12 +83,13 @@ class FireReport:
     search: int = 0  # building it walks toward to look at, 0 none
     target: int = 0  # building it fights, 0 none
     sightings: tuple[Sighting, ...] = ()
+    mode: str = ""  # one of `MODES`: fight, approach, verify, patrol, refill, rest ("" not said)
 
 
 def _header(r: FireReport) -> bytes:
     return b"".join((bytes((VERSION,)), varint(max(0, r.position)), varint(max(0, r.x) // 100),
                      varint(max(0, r.y) // 100), varint(max(0, r.water)), varint(max(0, r.search)),
-                     varint(max(0, r.target))))
+                     varint(max(0, r.target)), varint(_MODE_CODE.get(r.mode, 0))))
 
 
 def _varint_len(v: int) -> int:
@@ -120,7 +125,7 @@ def decode_report(data: bytes) -> FireReport:
     try:
         pos = 1
         fields = []
-        for _ in range(6):
+        for _ in range(7):
             v, pos = read_varint(buf, pos, end)
             fields.append(v)
         count, pos = read_varint(buf, pos, end)
@@ -143,9 +148,11 @@ def decode_report(data: bytes) -> FireReport:
         raise RadioError(f"fire report: {exc}") from None
     if pos != end:
         raise RadioError(f"{end - pos} bytes after the fire report")
-    position, x, y, water, search, target = fields
+    position, x, y, water, search, target, mode = fields
+    if mode >= len(MODES):
+        raise RadioError(f"fire report: unknown mode {mode}")
     return FireReport(position=position, x=x * 100, y=y * 100, water=water, search=search, target=target,
-                      sightings=tuple(sightings))
+                      mode=MODES[mode], sightings=tuple(sightings))
 
 
 # ------------------------------------------------------------------------------------------- channel
@@ -268,11 +275,16 @@ class Radio:
             w.fire_claims[mate] = report.target
         else:
             w.fire_claims.pop(mate, None)
+        if report.mode:
+            w.mode_claims[mate] = report.mode
+        else:
+            w.mode_claims.pop(mate, None)
         return sum(w.merge_report(s.building, s.fieryness, s.temperature, time) for s in report.sightings)
 
     # ----- speaking
 
-    def commands(self, time: int, sense: Any, search: int | None, target: int | None) -> list[Any]:
+    def commands(self, time: int, sense: Any, search: int | None, target: int | None,
+                 mode: str | None = None) -> list[Any]:
         """The subscription (while needed) and this step's report, to send after the step's action."""
         if time < self.world.config.ignore_until:
             return []
@@ -283,7 +295,7 @@ class Radio:
             self._last_subscribe = time
             if silent:
                 self._subscribed_heard = False
-        payload = self.report_bytes(time, sense, search, target)
+        payload = self.report_bytes(time, sense, search, target, mode)
         out.append(m.AKSpeak(agent_id=self.id, time=time, channel=self.channel.index, message=payload))
         self.stats.sent += 1
         self.stats.bytes_sent += len(payload)
@@ -304,14 +316,16 @@ class Radio:
                 seen[int(c.id)] = (f, t)
         return seen
 
-    def report_bytes(self, time: int, sense: Any, search: int | None, target: int | None) -> bytes:
+    def report_bytes(self, time: int, sense: Any, search: int | None, target: int | None,
+                     mode: str | None = None) -> bytes:
         """Our report for this step, cut to the per-brigade budget (most important sightings first)."""
         w = self.world
         me = w.entity(self.id)
         g = (lambda _p, d=None: d) if me is None else me.get
         P = PropertyURN
         head = FireReport(position=int(g(P.POSITION, 0) or 0), x=int(g(P.X, 0) or 0), y=int(g(P.Y, 0) or 0),
-                          water=int(g(P.WATER_QUANTITY, 0) or 0), search=int(search or 0), target=int(target or 0))
+                          water=int(g(P.WATER_QUANTITY, 0) or 0), search=int(search or 0), target=int(target or 0),
+                          mode=mode or "")
         seen = self._seen(sense)
         for b, (f, _t) in seen.items():
             if self._told.get(b) != f:

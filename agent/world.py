@@ -475,6 +475,8 @@ class WorldModel:
         self.search_claims: dict[int, int] = {}
         # brigade id -> building it fights, as a mate reported it over the radio (so the team divides fires).
         self.fire_claims: dict[int, int] = {}
+        # brigade id -> what it said it is doing (`agent.tactics.Status.mode`), heard over the radio.
+        self.mode_claims: dict[int, str] = {}
         for i, b in enumerate(b_ids):
             self._sync_building(i, ents[b])
 

@@ -7,7 +7,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from agent.brigade import Brigade
+from agent.decision.strategies import make_strategy
 from agent.radio import (
+    MODES,
     REPEAT_CHANGES,
     RESUBSCRIBE_AFTER,
     VERSION,
@@ -44,27 +47,29 @@ sightings = st.lists(st.tuples(ids, st.integers(0, 8), st.none() | st.integers(1
 
 @given(position=st.integers(0, 2**31 - 1), x=st.integers(0, 10**9), y=st.integers(0, 10**9),
        water=st.integers(0, 10**6), search=st.integers(0, 2**31 - 1), target=st.integers(0, 2**31 - 1),
-       seen=sightings)
-def test_payload_round_trips(position, x, y, water, search, target, seen):
-    report = FireReport(position, x, y, water, search, target, tuple(Sighting(*s) for s in seen))
+       seen=sightings, mode=st.sampled_from(MODES))
+def test_payload_round_trips(position, x, y, water, search, target, seen, mode):
+    report = FireReport(position, x, y, water, search, target, tuple(Sighting(*s) for s in seen), mode)
     back = decode_report(encode_report(report))
-    assert (back.position, back.water, back.search, back.target) == (position, water, search, target)
+    assert (back.position, back.water, back.search, back.target, back.mode) == (position, water, search, target,
+                                                                                 mode)
     assert (back.x, back.y) == (x // 100 * 100, y // 100 * 100)  # 10 cm on the wire
     assert back.sightings == tuple(sorted(report.sightings, key=lambda s: s.building))
 
 
 def test_payload_is_compact():
     report = FireReport(274, 125920, 89000, 15000, 0, 905,
-                        (Sighting(905, 2, 612), Sighting(906, 0), Sighting(950, 5)))
+                        (Sighting(905, 2, 612), Sighting(906, 0), Sighting(950, 5)), "fight")
     data = encode_report(report)
     assert data[0] == VERSION
-    # header 1 + 2 + 2 + 2 + 2 + 1 + 2, count 1, entries (2 + 1 + 2) + (1 + 1) + (1 + 1): 22 bytes
-    assert len(data) == 12 + 1 + 9
+    # header 1 + 2 + 2 + 2 + 2 + 1 + 2 + 1, count 1, entries (2 + 1 + 2) + (1 + 1) + (1 + 1): 23 bytes
+    assert len(data) == 13 + 1 + 9
 
 
 @pytest.mark.parametrize("data", [b"", b"\x02", bytes((VERSION,)) + b"\x80", bytes((VERSION, 0, 0, 0, 0, 0, 0, 5, 1)),
                                   encode_report(FireReport(sightings=(Sighting(5, 1),))) + b"\x00",
-                                  bytes((VERSION, 0, 0, 0, 0, 0, 0, 100)),
+                                  bytes((VERSION, 0, 0, 0, 0, 0, 0, 0, 100)),
+                                  bytes((VERSION, 0, 0, 0, 0, 0, 0, len(MODES), 0)),  # no such mode
                                   encode_report(FireReport(sightings=(Sighting(5, 1, 300),)))[:-1]])
 def test_malformed_payloads_are_refused(data):
     with pytest.raises(RadioError):
@@ -154,6 +159,22 @@ def test_search_claims_and_positions_come_over_the_radio():
     # Not in view: the report moves A back where it says it is.
     rb.hear(_sense(worlds.OTHER_BRIGADE, 7, {}, hearing=[speak]))
     assert wb.position_of(worlds.BRIGADE) == 1 and wb.xy_of(worlds.BRIGADE) == (5000.0, 5000.0)
+
+
+def test_a_mates_mode_comes_over_the_radio_onto_the_board():
+    """Mates divide fires, stagger refills and keep a lookout by what each says it does."""
+    wa, wb = _world(worlds.BRIGADE), _world(worlds.OTHER_BRIGADE)
+    ra, rb = Radio.for_world(worlds.BRIGADE, wa), Radio.for_world(worlds.OTHER_BRIGADE, wb)
+    team = [worlds.BRIGADE, worlds.OTHER_BRIGADE]
+    listener = Brigade(worlds.OTHER_BRIGADE, wb, make_strategy("extinguish_nearest_to_me"), team=team)
+    for t, mode in ((4, "refill"), (5, "patrol")):
+        speak = ra.commands(t, _sense(worlds.BRIGADE, t, {}), search=None, target=None, mode=mode)[-1]
+        rb.hear(_sense(worlds.OTHER_BRIGADE, t + 1, {}, hearing=[speak]))
+        assert wb.mode_claims == {worlds.BRIGADE: mode}
+        assert listener._board(t + 1).status[worlds.BRIGADE].mode == mode
+    speak = ra.commands(6, _sense(worlds.BRIGADE, 6, {}), search=None, target=None)[-1]  # says nothing
+    rb.hear(_sense(worlds.OTHER_BRIGADE, 7, {}, hearing=[speak]))
+    assert wb.mode_claims == {}
 
 
 def test_report_keeps_to_the_budget_fires_first_and_repeats_changes():

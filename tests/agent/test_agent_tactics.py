@@ -80,7 +80,7 @@ def test_extinguish_a_fresh_target_in_range_approach_a_vantage_otherwise():
 def test_a_stale_target_is_looked_at_before_more_water_goes_on_it():
     w = worlds.strip_world()
     b = Brigade(worlds.BRIGADE, w, Target(101))
-    sense(w, 3, {101: 2}, me=(worlds.BRIGADE, 2))
+    sense(w, 3, {101: (2, 900)}, me=(worlds.BRIGADE, 2))  # too hot for the shots of the next steps to cool
     assert b.decide(3) == Extinguish(101, 3000)
     for t in range(4, 4 + FRESH_STEPS):  # not seen again for a while: a couple more shots are fine
         sense(w, t, me=(worlds.BRIGADE, 2))
@@ -94,6 +94,32 @@ def test_a_stale_target_is_looked_at_before_more_water_goes_on_it():
     sense(w, t + 1, {101: 6}, me=(worlds.BRIGADE, 1))  # it went out meanwhile: the strategy has nothing
     b.strategy = make_strategy("extinguish_nearest_to_me")
     assert not isinstance(b.decide(t + 1), Extinguish)
+
+
+def test_no_blind_shot_at_a_fire_the_last_shots_may_have_put_out():
+    w = worlds.strip_world()
+    b = Brigade(worlds.BRIGADE, w, Target(101))
+    sense(w, 3, {101: (2, 100)}, me=(worlds.BRIGADE, 2))  # a small fire: one shot cools it
+    assert b.decide(3) == Extinguish(101, 3000)
+    sense(w, 4, me=(worlds.BRIGADE, 2))  # road 2 did not show it this time: our shot may have put it out
+    assert b.decide(4) == Move((2, 1), reason="verify 101")
+
+
+def test_a_mates_shot_makes_news_of_last_step_too_old_to_water():
+    """A radio team hears of a fire a step late: if a mate says it fought it, look before watering."""
+    w, ids = team_world(2)
+    b = Brigade(ids[0], w, Target(101), team=ids)
+    sense(w, 3, {101: (2, 100)}, me=(ids[0], 5))  # seen from afar: 101 is out of reach
+    sense(w, 4, me=(ids[1], 6))  # the mate shoots from beyond us (so the fire is not left to it)
+    sense(w, 4, me=(ids[0], 2))  # now in reach, on road 2, which this time does not show it
+    w.fire_claims[ids[1]] = 101
+    w.mode_claims[ids[1]] = "fight"
+    a = b.decide(4)
+    assert isinstance(a, Move) and a.reason == "verify 101"
+    # The same news without a mate's shot since: water goes on it.
+    w.mode_claims[ids[1]] = "patrol"
+    del w.fire_claims[ids[1]]
+    assert b.decide(4) == Extinguish(101, 3000)
 
 
 def test_never_fight_from_inside_a_refuge():
