@@ -16,14 +16,16 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    sooner. A free brigade tops up early when few mates are refilling, so the team never drains at once;
    a refilling brigade with a few shots left is called out when a fire nobody covers is in view.
 2. **Beliefs expire.** A building's state is only as recent as its last perception. Water goes only on a
-   target seen within `FRESH_STEPS`, never from inside a building (a refuge sees almost nothing), and only
+   target seen within `FRESH_STEPS` (news older than this step only while the shots fired at it since cannot
+   have put it out), never from inside a building (a refuge sees almost nothing), and only
    within the extinguish distance. A fresh target is approached by the nearest spot in range, preferring a
    *vantage* (an area from which line of sight, `agent.sight`, shows the target) when it costs less than a
    step more; a stale one is looked at from the nearest vantage before more water goes on it. A vantage that
    did not show its target is dropped for that building; a fire left without any is no longer chosen.
 3. **Divide the work.** A fire needs as many brigades as can cool it within a step or two
    (`brigades_needed`, from its heat capacity and temperature, SIMULATION.md §1); a stale fire needs one (to
-   look). A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the
+   look). A fight that would take every brigade not refilling leaves one of them on patrol while buildings
+   go unseen (`KEEP_LOOKOUT_FROM`, `LOOKOUT_AFTER`). A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the
    strategy then chooses again among the fires left (fixed rules only: a learner decides once). The nearest
    brigades fight and the rest are handed the other fires, or patrol.
 4. **Find fires early.** A brigade with nothing to fight patrols: it heads for the lookout area whose line of
@@ -539,8 +541,12 @@ def _needed(s: Situation, b: int) -> int:
     if s.age(b) > FRESH_STEPS:
         return 1  # only a look is needed before anything else
     need = s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
-    if need >= s.team_size >= KEEP_LOOKOUT_FROM and _lookout_wanted(s):
-        need = s.team_size - 1  # one brigade keeps looking while the rest fight
+    if s.team_size >= KEEP_LOOKOUT_FROM:
+        # Brigades that can fight now: refilling mates cannot. Live, three fought one big fire while the
+        # fourth refilled, and nobody saw the next fire start.
+        free = s.team_size - sum(1 for _, st in s.board.mates(s.me.id, s.time) if st.mode == "refill")
+        if need >= free >= 2 and _lookout_wanted(s):
+            need = free - 1  # one brigade keeps looking while the rest fight
     return need
 
 

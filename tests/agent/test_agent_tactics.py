@@ -393,3 +393,40 @@ def test_a_fight_for_the_whole_team_leaves_one_brigade_looking_out():
     fighting = [a for a in actions if isinstance(a, Extinguish)]
     assert len(fighting) == 3
     assert sum(isinstance(a, Move) and a.reason.startswith("patrol") for a in actions) == 1
+
+
+def _test_map_situation(traces_dir, mates: list[tactics.Status], me_area: int) -> tactics.Situation:
+    """Building 959 burning hot on the test map, every other building unseen for 20 steps, and `mates`."""
+    msgs = [decode_message(f.payload) for f in read_trace(traces_dir / "test-firebrigade-1.jsonl.gz").frames
+            if f.dir == "to_agent"]
+    w = WorldModel.from_connect_ok(next(m for m in msgs if isinstance(m, KAConnectOK)))
+    t = 30
+    sense(w, 10, {int(b): 0 for b in w.static.building_ids})
+    sense(w, t, {959: (1, 300)})
+    tm = Brigade(worlds.BRIGADE, w, Target(959)).map
+    board = tactics.TeamBoard()
+    for k, st in enumerate(mates):
+        board.post(worlds.BRIGADE + 1 + k, st)
+    b959 = w.static.index_of[959]
+    xy = tuple(float(c) for c in w.centre_of(me_area))
+    return tactics.Situation(map=tm, view=w.to_fireview([worlds.BRIGADE]), last_seen=w.last_seen, time=t,
+                             me=tactics.Me(worlds.BRIGADE, me_area, xy, 15000), memory=tactics.Memory(),
+                             board=board, chooser=tactics.Chooser(lambda v: b959), refill_threshold=3000,
+                             refill_places=[255, 960], team_size=1 + len(mates))
+
+
+def test_a_fight_for_every_brigade_not_refilling_leaves_one_of_them_on_lookout(traces_dir):
+    """Live (radio team, seed 2): three brigades fought big building 959 while the fourth refilled, and the
+    next fire started where nobody looked. 959 needs all four; with one refilling, two fight, one patrols."""
+    g = _test_map_situation(traces_dir, [], 968).map.graph
+    b959 = _test_map_situation(traces_dir, [], 968).view.static.index_of[959]
+
+    def mate(area: int, water: int, mode: str, target: int | None = None) -> tactics.Status:
+        return tactics.Status(29, area, tuple(float(c) for c in g.xy[g.index[area]]), water, mode, target)
+
+    near = [mate(275, 12000, "fight", b959), mate(266, 12000, "fight", b959)]
+    a = tactics.decide(_test_map_situation(traces_dir, [*near, mate(255, 3000, "refill")], 968))
+    assert isinstance(a, Move) and a.reason.startswith("patrol")
+    # The fourth fighting far away instead of refilling: nobody is free to look, so we join the fight.
+    a = tactics.decide(_test_map_situation(traces_dir, [*near, mate(924, 12000, "fight", b959)], 968))
+    assert isinstance(a, Move | Extinguish) and not a.reason.startswith("patrol")
