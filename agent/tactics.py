@@ -439,9 +439,9 @@ class TacticalMap:
         self._vantage.pop(b, None)
         self._approach.pop(b, None)
 
-    def water_needed(self, b: int, temperature: float) -> float:
-        """Water that cools burning building `b` below ignition, with two steps of burn gain on top."""
-        excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + 2.0 * BURN_GAIN_T
+    def water_needed(self, b: int, temperature: float, gain_steps: float = 2.0) -> float:
+        """Water that cools burning building `b` below ignition, with `gain_steps` steps of burn gain on top."""
+        excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + gain_steps * BURN_GAIN_T
         return excess * float(self.heat_capacity[b]) / WATER_ENERGY
 
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
@@ -653,7 +653,8 @@ def _maybe_out(s: Situation, b: int) -> bool:
     if shooters == 0:
         return False
     water = shooters * max(1, age) * float(s.config.max_water_per_step)
-    return water >= s.map.water_needed(b, float(s.view.temperature[b]))
+    # No burn gain on top: whether those shots may have been enough, not what a fight should bring.
+    return water >= s.map.water_needed(b, float(s.view.temperature[b]), gain_steps=0.0)
 
 
 def _fire_within_reach(s: Situation, here: int) -> Command | None:
