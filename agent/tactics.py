@@ -90,8 +90,9 @@ MATES_LOOKOUT_FACTOR = 0.25
 NON_VANTAGE_PENALTY_MM = 40000.0
 #: With this many brigades or more, a fire never takes all of them while buildings go unseen: one patrols.
 KEEP_LOOKOUT_FROM = 4
-#: Steps a building may go unseen before a fight that would take the whole team leaves one brigade out.
-LOOKOUT_AFTER = 15
+#: Steps a building may go unseen before a fight that would take every free brigade leaves one out (live, a
+#: fire that ignited while the team fought another was found 57 steps late; fires reach a neighbour in ~12).
+LOOKOUT_AFTER = 8
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
