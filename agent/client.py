@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from agent.brigade import Brigade, Rest, to_message
 from agent.decision.reward import step_reward
 from agent.radio import Radio
@@ -93,6 +95,7 @@ class RunSummary:
     reward_sum: float  # paper reward (agent.decision.reward) summed over the team's views, one per step
     seconds: float
     world: WorldModel | None = field(default=None, repr=False, compare=False)  # the team's final world
+    timing: dict[str, float] = field(default_factory=dict)  # `_Team.timing`: the team's answer times
 
     @property
     def connected(self) -> int:
@@ -113,7 +116,7 @@ class RunSummary:
             "exit_code": self.exit_code, "steps": self.steps, "extinguish_sent": self.extinguish_sent,
             "late_brigade_steps": self.late_brigade_steps,
             "decision_errors": self.decision_errors,
-            "reward_sum": self.reward_sum, "seconds": round(self.seconds, 3),
+            "reward_sum": self.reward_sum, "seconds": round(self.seconds, 3), "timing": self.timing,
             "brigades": [b.to_json() for b in self.brigades],
         }
 
@@ -247,12 +250,35 @@ class _Team:
         self.reward_sum = 0.0
         self.times: set[int] = set()
         self.last_sense: dict[int, float] = {}  # step -> when the team read its last KASense of that step
+        self.first_sense: dict[int, float] = {}  # step -> when its first KASense of that step arrived
         self.answered: dict[tuple[int, int], float] = {}  # (brigade, step) -> when its command went out
 
     def sensed(self, time: int, arrived: float) -> None:
         """Note a KASense of step `time` that arrived at `arrived`. The kernel's think time runs from when it
         has queued every KASense of the step (PROTOCOL.md §4.3): the team's last one is the nearest we see."""
         self.last_sense[time] = max(arrived, self.last_sense.get(time, arrived))
+        self.first_sense[time] = min(arrived, self.first_sense.get(time, arrived))
+
+    def timing(self) -> dict[str, float]:
+        """Per step, in ms: how far apart the team's KASense arrived (`spread`), and when its last command went
+        out after the first KASense (`span`); median, 99th percentile and worst over the steps. A span near
+        the think time means the team's own work, a wide spread means the kernel delivered late."""
+        last_sent: dict[int, float] = {}
+        for (_b, t), sent in self.answered.items():
+            last_sent[t] = max(sent, last_sent.get(t, sent))
+        spread, span = [], []
+        for t, first in self.first_sense.items():
+            spread.append((self.last_sense[t] - first) * 1000.0)
+            if t in last_sent:
+                span.append((last_sent[t] - first) * 1000.0)
+        out: dict[str, float] = {}
+        for name, values in (("spread", spread), ("span", span)):
+            if values:
+                v = np.asarray(values)
+                out.update({f"{name}_p50_ms": round(float(np.median(v)), 1),
+                            f"{name}_p99_ms": round(float(np.percentile(v, 99)), 1),
+                            f"{name}_max_ms": round(float(v.max()), 1)})
+        return out
 
     def late_steps(self, brigade: int, think_time_ms: int) -> list[int]:
         """Steps whose command from `brigade` went out more than the think time after the step's last KASense."""
@@ -540,7 +566,7 @@ def _summarise(results: list[BrigadeResult], refused: str | None, team: _Team, s
     return RunSummary(
         brigades=results, refused=refused, reason=reason, exit_code=code, steps=len(team.times),
         extinguish_sent=sum(r.commands.get("Extinguish", 0) for r in results),
-        reward_sum=team.reward_sum, seconds=seconds, world=team.world,
+        reward_sum=team.reward_sum, seconds=seconds, world=team.world, timing=team.timing(),
     )
 
 

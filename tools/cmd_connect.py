@@ -78,6 +78,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"brigades {summary.connected} (team {args.team}), steps {summary.steps}, extinguish commands "
               f"{summary.extinguish_sent}, reward {summary.reward_sum:g}, decision errors "
               f"{summary.decision_errors}, late brigade-steps {summary.late_brigade_steps}, {summary.seconds:.1f} s")
+        tm = summary.timing
+        if tm:
+            print(f"answer span after a step's first KASense: median {tm['span_p50_ms']:g} ms, p99 "
+                  f"{tm['span_p99_ms']:g} ms, worst {tm['span_max_ms']:g} ms; KASense arrival spread: median "
+                  f"{tm['spread_p50_ms']:g} ms, p99 {tm['spread_p99_ms']:g} ms")
         radios = [b.radio for b in summary.brigades if b.radio]
         if radios:
             print(f"radio: {sum(r['sent'] for r in radios)} reports sent ({sum(r['bytes_sent'] for r in radios)} B), "

@@ -207,3 +207,22 @@ def test_connect_ok_without_fire_config_is_reported():
 
     s = asyncio.run(run_against(script))
     assert s.exit_code == EXIT_CODES["protocol-error"] and "fire.tank.maximum" in s.reason
+
+
+def test_team_timing_separates_kernel_delivery_from_our_own_work():
+    """`timing` measures from a step's first KASense: the spread is the kernel's delivery, the span ours."""
+    from agent.client import _Team
+
+    team = _Team(policy=None, say=lambda _m: None, mode="shared")
+    for t, arrivals, sent in ((3, (1.000, 1.010), (1.020, 1.030)), (4, (2.000, 2.050), (2.055, 2.090))):
+        for a in arrivals:
+            team.sensed(t, a)
+        for b, s in enumerate(sent):
+            team.answered[(b, t)] = s
+    tm = team.timing()
+    assert tm["spread_max_ms"] == 50.0
+    assert tm["span_max_ms"] == 90.0
+    assert tm["span_p50_ms"] == 60.0  # median of 30 and 90
+    # The late count runs from the last KASense: 2.090 - 2.050 is inside a 60 ms think time.
+    assert team.late_steps(1, 60) == []
+    assert team.late_steps(1, 30) == [4]
