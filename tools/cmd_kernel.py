@@ -24,7 +24,7 @@ SCENARIO_HELP = "Generate a fire scenario (only fire brigade and civilian slots)
 def _add_kernel_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rcrs-home", default=os.environ.get("RCRS_HOME"),
                    help="built rcrs-server checkout (jars/ and lib/); default $RCRS_HOME")
-    p.add_argument("--map", required=True, help="map name under RCRS_HOME/maps, or a map directory (map/ + config/)")
+    p.add_argument("--map", required=True, help="map name under RCRS_HOME/maps or of a shipped map (test, sakae, sakae-fire-era), or a map directory (map/ + config/)")
     p.add_argument("--scenario", help="scenario.xml to run (default: our shipped fire scenario for the map)")
     p.add_argument("--profile", choices=KERNEL_PROFILES, default="fire-era",
                    help="world profile (the one FireEnv(profile=...) reads): fire-era: legacy score, ignitions, "

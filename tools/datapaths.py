@@ -119,19 +119,27 @@ def fire_scenario(map_dir: Path) -> Path | None:
     return None
 
 
+def unpack_gml(packed: Path, out: Path) -> Path:
+    """Write the plain `map.gml` of a shipped `map.gml.xz` to `out` (the kernel's GIS reads plain GML only)."""
+    import lzma
+    import shutil
+
+    with lzma.open(packed) as src, open(out, "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    return out
+
+
 def export_map(map_dir: Path, dest: Path) -> Path:
     """Copy a map directory to `dest` the way an rcrs-server checkout holds it (map/map.gml uncompressed), so
     the real kernel and tools that expect plain files can read a shipped map. Returns `dest`."""
-    import lzma
     import shutil
 
     shutil.copytree(map_dir, dest, dirs_exist_ok=True)
     for packed in dest.rglob("map.gml.xz"):
-        with lzma.open(packed) as src, open(packed.with_suffix(""), "wb") as out:
-            shutil.copyfileobj(src, out)
+        unpack_gml(packed, packed.with_suffix(""))
         packed.unlink()
     return dest
 
 
-__all__ = ["export_map", "fire_scenario", "map_fires", "DataNotFoundError", "find_map", "known_maps", "map_roots", "shared_dir", "shipped_maps_dir",
+__all__ = ["export_map", "unpack_gml", "fire_scenario", "map_fires", "DataNotFoundError", "find_map", "known_maps", "map_roots", "shared_dir", "shipped_maps_dir",
            "traces_dir"]

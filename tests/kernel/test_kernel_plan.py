@@ -82,7 +82,7 @@ def test_an_unbuilt_checkout_is_named_with_what_is_missing(fake_home):
 
 
 def test_a_map_without_its_files_is_named(fake_home, tmp_path, maps_dir):
-    with pytest.raises(MapFilesError, match="no map named 'kobe'.*have: test"):
+    with pytest.raises(MapFilesError, match="no map named 'kobe'.*have: sakae, sakae-fire-era, test"):
         plan_run(fake_home, "kobe")
     partial = tmp_path / "partial"
     (partial / "map").mkdir(parents=True)
@@ -190,3 +190,18 @@ def test_a_connect_time_shorter_than_the_maps_measured_start_up_is_refused_up_fr
         plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100, connect_time_ms=1000)
     assert plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100,
                     connect_time_ms=20000).settings.connect_time_ms == 20000
+
+
+def test_a_shipped_map_runs_by_name_with_its_gml_unpacked(fake_home, tmp_path):
+    """A bare clone runs the kernel on the maps the package ships (map.gml.xz): the run dir gets plain GML."""
+    import lzma
+
+    from tools.datapaths import shipped_maps_dir
+
+    assert not (fake_home / "maps" / "sakae-fire-era").exists()
+    plan = plan_run(fake_home, "sakae-fire-era", run_dir=tmp_path / "run", port=40100)
+    assert plan.map_source.root == (shipped_maps_dir() / "sakae-fire-era").resolve()
+    assert len(plan.scenario.fire_brigades) == 12 and len(plan.scenario.fires) == 7
+    lay_out_run_dir(plan)
+    packed = shipped_maps_dir() / "sakae-fire-era" / "map" / "map.gml.xz"
+    assert (tmp_path / "run" / "map" / "map.gml").read_bytes() == lzma.decompress(packed.read_bytes())

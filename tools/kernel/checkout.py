@@ -9,6 +9,7 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim_lite.gml import GML_NAMES
 from tools.kernel.errors import JavaError, MapFilesError, NotABuiltCheckoutError
 
 MIN_JAVA = 17  # rcrs-server 2.x is built for Java 17 (build.gradle sourceCompatibility)
@@ -94,7 +95,10 @@ class MapSource:
 
     @property
     def gml(self) -> Path:
-        return self.root / "map" / "map.gml"
+        """map/map.gml, or the xz-compressed map/map.gml.xz the package ships (the launcher unpacks it)."""
+        plain = self.root / "map" / "map.gml"
+        packed = self.root / "map" / "map.gml.xz"
+        return packed if not plain.is_file() and packed.is_file() else plain
 
     @property
     def scenario(self) -> Path:
@@ -106,25 +110,32 @@ class MapSource:
 
 
 def resolve_map(map_arg: str | os.PathLike[str], checkout: Checkout | None) -> MapSource:
-    """`map_arg` is a map directory, or the name of one under the checkout's maps/."""
+    """`map_arg` is a map directory, or the name of one under the checkout's maps/ or of a map the package
+    ships (`tools.datapaths.shipped_maps_dir`: test, sakae, sakae-fire-era), looked up in that order."""
+    from tools.datapaths import shipped_maps_dir
+
     path = Path(map_arg).expanduser()
     if not path.is_dir():
         if checkout is None or os.sep in str(map_arg):
             raise MapFilesError(f"map directory not found: {path}")
-        path = checkout.home / "maps" / str(map_arg)
-        if not path.is_dir():
-            known = sorted(p.parent.parent.name for p in (checkout.home / "maps").glob("*/map/map.gml"))
-            raise MapFilesError(f"no map named {map_arg!r} in {checkout.home / 'maps'}"
+        roots = [checkout.home / "maps", shipped_maps_dir()]
+        found = [root / str(map_arg) for root in roots if (root / str(map_arg)).is_dir()]
+        if not found:
+            known = sorted({p.parent.parent.name for root in roots for name in GML_NAMES
+                            for p in root.glob(f"*/map/{name}")})
+            raise MapFilesError(f"no map named {map_arg!r} in {roots[0]} or among the shipped maps"
                                 + (f" (have: {', '.join(known)})" if known else ""))
+        path = found[0]
     path = path.resolve()
-    if path.name == "map" and (path / "map.gml").is_file() and (path.parent / "config").is_dir():
+    if (path.name == "map" and any((path / name).is_file() for name in GML_NAMES)
+            and (path.parent / "config").is_dir()):
         path = path.parent  # the map/ folder itself was given
     source = MapSource(path.name, path)
     missing = [str(p.relative_to(path)) for p in (source.gml,) if not p.is_file()]
     missing += [f"config/{c}" for c in REQUIRED_CONFIG if not (source.config / c).is_file()]
     if missing:
         raise MapFilesError(f"map {path} lacks {', '.join(missing)} (expected the layout of rcrs-server's "
-                            "maps/<name>: map/map.gml and config/*.cfg)")
+                            "maps/<name>: map/map.gml or map/map.gml.xz, and config/*.cfg)")
     return source
 
 

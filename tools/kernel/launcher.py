@@ -28,6 +28,7 @@ from pathlib import Path
 
 from agent.atomic import atomic_write
 from sim_lite.city import Scenario
+from tools.datapaths import unpack_gml
 from tools.kernel.checkout import Checkout, MapSource, find_java, open_checkout, resolve_map
 from tools.kernel.errors import ComponentConnectError, KernelError, KernelRunError, ScenarioError
 from tools.kernel.gamelog import missed_steps, replay_scores
@@ -346,10 +347,13 @@ def lay_out_run_dir(plan: LaunchPlan) -> None:
     (rd / "map").mkdir(exist_ok=True)
     gml = rd / "map" / "map.gml"
     gml.unlink(missing_ok=True)
-    try:
-        gml.symlink_to(plan.map_source.gml)
-    except OSError:
-        shutil.copyfile(plan.map_source.gml, gml)
+    if plan.map_source.gml.suffix == ".xz":  # a shipped map: the kernel's GIS reads plain GML only
+        unpack_gml(plan.map_source.gml, gml)
+    else:
+        try:
+            gml.symlink_to(plan.map_source.gml)
+        except OSError:
+            shutil.copyfile(plan.map_source.gml, gml)
     write_scenario(plan.scenario, rd / "map" / "scenario.xml", comment=f"firebrigade run, profile {plan.profile.name}")
     if plan.log_dir.exists():
         shutil.rmtree(plan.log_dir)
