@@ -205,3 +205,16 @@ def test_a_shipped_map_runs_by_name_with_its_gml_unpacked(fake_home, tmp_path):
     lay_out_run_dir(plan)
     packed = shipped_maps_dir() / "sakae-fire-era" / "map" / "map.gml.xz"
     assert (tmp_path / "run" / "map" / "map.gml").read_bytes() == lzma.decompress(packed.read_bytes())
+
+
+def test_a_scenario_with_many_agents_gets_the_longer_think_time_unless_one_is_asked_for(fake_home, tmp_path):
+    from tools.kernel.launcher import LARGE_SCENARIO_THINK_MS
+
+    small = plan_run(fake_home, "test", run_dir=tmp_path / "small", port=40100)
+    assert small.settings.think_time_ms is None  # 9 agents: the profile's 60 ms
+    big = plan_run(fake_home, "sakae-fire-era", run_dir=tmp_path / "big", port=40100)
+    assert big.settings.think_time_ms == LARGE_SCENARIO_THINK_MS  # 12 brigades + 40 civilians
+    asked = plan_run(fake_home, "sakae-fire-era", run_dir=tmp_path / "asked", port=40100, think_time_ms=60)
+    assert asked.settings.think_time_ms == 60
+    stock = plan_run(fake_home, "sakae-fire-era", run_dir=tmp_path / "stock", port=40100, profile="head")
+    assert stock.settings.think_time_ms is None  # head keeps the map's own 1000 ms

@@ -34,7 +34,7 @@ from tools.kernel.errors import ComponentConnectError, KernelError, KernelRunErr
 from tools.kernel.gamelog import missed_steps, replay_scores
 from tools.kernel.gmlmap import read_map_areas
 from tools.kernel.netns import enter_loopback_namespace
-from tools.kernel.profile import Profile, RunSettings, load_profile, overlay_text
+from tools.kernel.profile import THINK_TIME, Profile, RunSettings, load_profile, overlay_text
 from tools.kernel.scenario import check_scenario, read_scenario, unfilled_slots, write_scenario
 from tools.kernel.scenarios import default_scenario
 from tools.kernel.startup import (
@@ -298,6 +298,25 @@ class LaunchPlan:
         return self.run_dir / "logs"
 
 
+#: The kernel perceives its agents one after another and only then starts the think time, but on a 2-core
+#: machine it hands out the KASense and takes in the commands late when many agents share the step: on Sakae
+#: (12 brigades, 40 civilians, kernel seed 1) brigades that only rest missed 4.0-5.0 % of brigade-steps at 60 ms
+#: and 0.25 % at 120 ms, by the kernel's own count. A scenario with more agents than LARGE_SCENARIO_AGENTS gets
+#: at least LARGE_SCENARIO_THINK_MS unless a think time is asked for.
+LARGE_SCENARIO_AGENTS = 20
+LARGE_SCENARIO_THINK_MS = 120
+
+
+def large_scenario_think_time(profile: Profile, scenario: Scenario) -> int | None:
+    """The think time a scenario with many agents needs when the profile's is shorter; None: the profile's."""
+    agents = len(scenario.fire_brigades) + len(scenario.civilians)
+    values = profile.values().get(THINK_TIME)
+    current = int(values[-1]) if values else None
+    if agents > LARGE_SCENARIO_AGENTS and current is not None and current < LARGE_SCENARIO_THINK_MS:
+        return LARGE_SCENARIO_THINK_MS
+    return None
+
+
 def plan_run(rcrs_home: str | os.PathLike[str], map_: str | os.PathLike[str], *,
              scenario: str | os.PathLike[str] | Scenario | None = None, profile: str = "fire-era",
              think_time_ms: int | None = None, port: int | None = None, timesteps: int = 300,
@@ -325,6 +344,8 @@ def plan_run(rcrs_home: str | os.PathLike[str], map_: str | os.PathLike[str], *,
                             "use a scenario with only fire brigade and civilian slots")
     if timesteps < 1:
         raise KernelError(f"timesteps must be >= 1, got {timesteps}")
+    if think_time_ms is None:
+        think_time_ms = large_scenario_think_time(prof, scen)
     rd = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix=f"firebrigade-kernel-{source.name}-"))
     rd = rd.resolve()
     settings = RunSettings(
