@@ -218,3 +218,13 @@ def test_a_scenario_with_many_agents_gets_the_longer_think_time_unless_one_is_as
     assert asked.settings.think_time_ms == 60
     stock = plan_run(fake_home, "sakae-fire-era", run_dir=tmp_path / "stock", port=40100, profile="head")
     assert stock.settings.think_time_ms is None  # head keeps the map's own 1000 ms
+
+
+def test_every_java_process_runs_with_the_quick_compiler_only(fake_home, tmp_path):
+    """The optimising JIT takes the cores the kernel needs in the first steps (see launcher.JVM_FLAGS)."""
+    from tools.kernel.launcher import KernelHandle
+
+    plan = plan_run(fake_home, "test", run_dir=tmp_path / "run", port=40100)
+    argv = KernelHandle(plan, "java", 1.0)._java_argv(512)
+    assert argv[0] == "java" and "-XX:TieredStopAtLevel=1" in argv and "-Xmx512m" in argv
+    assert argv.index("-XX:TieredStopAtLevel=1") < argv.index("-cp")  # a JVM option, not a program argument

@@ -51,6 +51,12 @@ from tools.kernel.startup import (
 log = logging.getLogger(__name__)
 
 OVERLAY = "firebrigade.cfg"
+#: Every Java process of a run compiles with the quick compiler only. The optimising one spends whole cores
+#: on the first hundred steps, and the kernel then hands out KASense and reads commands late: on the test map
+#: (kernel seed 1, radio team) the kernel counted 40 of 1,192 brigade-steps missed by default and 0 with this
+#: flag, run after run, while our brigades answered 1-3 ms after their KASense either way; on Sakae at 60 ms,
+#: 312 of 3,576 against 33. The run took no longer (43.4 s against 44.4 s of steps on the test map).
+JVM_FLAGS = ("-XX:TieredStopAtLevel=1",)
 POLL_S = 0.05  # how often the logs are looked at while waiting for an event in them
 STOP_GRACE_S = 5.0
 WATCH_GRACE_S = 5.0
@@ -402,7 +408,7 @@ class KernelHandle:
 
     # -- start-up -----------------------------------------------------------------------------------------
     def _java_argv(self, heap_mb: int) -> list[str]:
-        return [self._java, f"-Xmx{heap_mb}m", "-Djava.awt.headless=true",
+        return [self._java, *JVM_FLAGS, f"-Xmx{heap_mb}m", "-Djava.awt.headless=true",
                 f"-Dlog4j.configuration=file:{self.plan.run_dir / 'log4j.properties'}",
                 f"-Dlog4j.log.dir={self.plan.log_dir}", "-cp", self.plan.checkout.classpath()]
 
