@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agent import tactics
-from agent.decision import rules
-from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig, FireView
+from agent import team as team_rules
+from agent.fireview import FireView
 from agent.sight import DEFAULT_RAY_COUNT, DEFAULT_VIEW_DISTANCE_MM, SightMap
 from agent.tactics import (  # noqa: F401  (the command types and limits, re-exported for callers)
     STUCK_AFTER,
@@ -52,11 +52,6 @@ def to_message(action: Action, agent_id: int, time: int) -> Any:
         return m.AKMove(agent_id=agent_id, time=time, path=tuple(action.path),
                         destination_x=action.destination[0], destination_y=action.destination[1])
     return m.AKRest(agent_id=agent_id, time=time)  # Rest, and Refill (the kernel refills whatever we send)
-
-
-def _refill_threshold(strategy: Any, config: FireConfig) -> int:
-    fn = getattr(strategy, "refill_threshold", None)
-    return int(fn(config)) if callable(fn) else rules.refill_threshold(config)
 
 
 def _config_int(world: WorldModel, key: str, default: int) -> int:
@@ -184,12 +179,7 @@ class Brigade:
         w = self.world
         if time < w.config.ignore_until:
             return None
-        xy = w.xy_of(self.id)
-        self.memory.track_motion(xy)
-        # The do-nothing baseline (strategy `rest`): a command every step, and nothing else.
-        action = Rest("rest strategy") if getattr(self.strategy, "rests", False) else self._decide(time)
-        self.memory.last_command = action
-        self.memory.last_xy = xy
+        action = team_rules.play(self.strategy, self.memory, time, w.xy_of(self.id), lambda: self._decide(time))
         self.stats.steps += 1
         self.stats.commands[type(action).__name__] += 1
         if isinstance(action, Extinguish):
@@ -216,18 +206,11 @@ class Brigade:
         self.last_view = view
         team = list(self.team)
         me_idx = team.index(self.id) if self.id in team else 0
-        strategy = self.strategy
-        observe = getattr(strategy, "observe", None)
-        chooser = tactics.Chooser(
-            lambda v: strategy.choose(v, me_idx),
-            (lambda v: observe(v, me_idx)) if callable(observe) else None,
-            rechoose=getattr(strategy, "learner", None) is None,
-        )
         situation = tactics.Situation(
             map=self.map, view=view, last_seen=w.last_seen, time=time,
             me=tactics.Me(self.id, position, w.xy_of(self.id), w.water_of(self.id)),
-            memory=self.memory, board=self._board(time), chooser=chooser,
-            refill_threshold=_refill_threshold(strategy, w.config.fire),
+            memory=self.memory, board=self._board(time), chooser=team_rules.chooser(self.strategy, me_idx),
+            refill_threshold=team_rules.refill_threshold(self.strategy, w.config.fire),
             refill_places=self.refill_places(), team_size=len(team),
         )
         action = tactics.decide(situation)
@@ -239,12 +222,10 @@ class Brigade:
     def refill_places(self) -> list[int]:
         """Refuges that can refill now, and hydrants no lower-id brigade of ours stands on."""
         w = self.world
-        out = []
-        for r in w.refuge_ids:
+
+        def fieryness(r: int) -> int | None:
             e = w.entity(r)
-            f = None if e is None else e.get(PropertyURN.FIERYNESS)
-            if f not in REFUGE_NO_REFILL_FIERYNESS:
-                out.append(r)
-        taken = {w.position_of(b) for b in self.team if b < self.id}
-        out.extend(h for h in w.hydrant_ids if h not in taken)
-        return out
+            return None if e is None else e.get(PropertyURN.FIERYNESS)
+
+        return team_rules.refill_places([(r, fieryness(r)) for r in w.refuge_ids], w.hydrant_ids,
+                                  [w.position_of(b) for b in self.team if b < self.id])

@@ -1,37 +1,38 @@
-"""Fire brigades in sim_lite: water (refill, extinguish validation) as the kernel enforces it, movement on
-the road graph, and the brigade tactics that turn a target building into a command.
+"""Fire brigades in sim_lite: the kernel's side of their commands, and nothing else.
 
-Kernel rules reproduced (SIMULATION.md §2, PROTOCOL.md §5.1–5.3):
+The brigades' decisions are `agent.tactics` (played for sim_lite's team by `sim_lite.team`); this module only
+executes the commands they send, under the rules the kernel and its simulators apply (SIMULATION.md §2,
+PROTOCOL.md §5.1–5.3):
 
 - **Refill** before extinguishing, every step, whatever the command, from the position at the start of the
   step: `refill_rate` in a refuge (unless its fieryness is 3, 6 or 7), `hydrant_refill_rate` on a hydrant for
   the lowest-id brigade standing on it only; capped at `tank_maximum`.
-- **Extinguish** requests are validated in command order and rejected whole when: water used this step +
-  amount > max-sum; amount > tank; Euclidean distance brigade → building centroid > max distance; amount < 0.
-- Commands sent before `kernel.agents.ignoreuntil` (3) are dropped; one command per brigade per step.
-- A brigade that extinguishes does not move.
-- **Movement**: the traffic simulator walks rescue agents at about 0.7 m/s (Gaussian, sd 0.1 m/s) for 60 s of
-  simulated time per step (PROTOCOL.md §5.3), so `MOVE_MM_PER_STEP` = 0.7 m/s × 60 s = 42 m per step on a free
-  path (no blockades in sim_lite). Agents walk area centre to area centre along the path and may stop between
-  two areas when the step's distance is used up; their area is then the nearer end.
-
-Tactics (the part `agent/brigade` does in the live world), given a target building or None:
-refill first (go to the nearest refuge or hydrant by road distance and stay until the tank is full), else
-extinguish with `extinguish_water` when in range, else walk towards the nearest road area within range of the
-target, else rest. The thresholds are `agent.decision.rules`, never restated here.
+- **Extinguish** requests are validated in command order and rejected whole when: the target is not a
+  building; water used this step + amount > max-sum; amount > tank; Euclidean distance brigade → building
+  centroid > max distance; amount < 0.
+- Commands sent before `kernel.agents.ignoreuntil` (3) are dropped; one command per brigade per step. Rest and
+  Refill are both an AKRest (the kernel refills whatever the command).
+- **Movement** (traffic simulator): the path is a list of area ids. The brigade's current area may come first
+  (skipped); every next area must share a passable edge with the one before (the previous area's neighbours,
+  `RoadGraph.neighbours`); an id that is not an area or a break in the chain rejects the whole move, and so
+  does a destination point with an empty path. The brigade then walks from where it stands straight to the
+  next area's centre and on centre to centre (to the destination point instead of the last centre when one
+  is given), about 0.7 m/s (Gaussian, sd 0.1 m/s) for 60 s of simulated time per step, so
+  `MOVE_MM_PER_STEP` = 42 m per step on a free path (no blockades in sim_lite). It may stop between two
+  areas; its area is then the one whose centre is nearer. A brigade that extinguishes does not move.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from agent.decision import rules
 from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig
-from sim_lite.roads import PathTable, RoadGraph, area_of_walker, walk
+from agent.tactics import Command, Extinguish, Move
+from sim_lite.roads import RoadGraph, walk_waypoints
 
 log = logging.getLogger(__name__)
 
@@ -41,25 +42,9 @@ SECONDS_PER_STEP = 60.0  # traffic3 simulates 60 s per kernel step
 MOVE_MM_PER_STEP = AGENT_SPEED_MM_PER_S * SECONDS_PER_STEP  # 42000 mm
 IGNORE_UNTIL = 3  # kernel.agents.ignoreuntil: commands at t < 3 are dropped
 
-# Command kinds.
-REST, MOVE, EXTINGUISH = 0, 1, 2
-# Goals of a move "into range" sit this far inside the extinguish distance, so float rounding of the
-# range test can never leave a brigade at a goal that is a hair out of range.
-RANGE_MARGIN_MM = 1.0
-
-
-@dataclass(frozen=True)
-class Command:
-    """One brigade command for a step: REST, MOVE (along the goal table `goal`), EXTINGUISH(building, water)."""
-
-    kind: int
-    building: int = -1
-    water: int = 0
-    goal: PathTable | None = None
-
 
 class Brigades:
-    """State of the team's fire brigades: position on the graph, tank, refill mode."""
+    """State of the team's fire brigades (area, position, tank) and the kernel's execution of their commands."""
 
     def __init__(
         self,
@@ -81,23 +66,19 @@ class Brigades:
         self.graph = graph
         self.config = config
         self.building_xy = np.asarray(building_xy, dtype=np.float64)
+        self.n_buildings = len(self.building_xy)
         self.ids = np.asarray(ids, dtype=np.int64)
         n = len(self.ids)
-        self.node = [int(s) for s in start_nodes]
-        self.next = [-1] * n
-        self.offset = [0.0] * n
-        self.edge_len = [0.0] * n
+        self.node = [int(s) for s in start_nodes]  # the area each brigade is in
         self.speed = list(speeds_mm) if speeds_mm is not None else [MOVE_MM_PER_STEP] * n
         self.water = np.full(n, config.tank_maximum, dtype=np.int64)
-        self.refilling = [False] * n
         self.xy = graph.node_xy[np.asarray(self.node, dtype=np.int64)].copy().reshape(n, 2)
         refuge_nodes = np.flatnonzero(np.asarray(building_urn_refuge, dtype=bool))  # building i = node i
         self.refuge_nodes = refuge_nodes.astype(np.int64)
         self.hydrant_nodes = np.asarray(hydrant_nodes, dtype=np.int64)
         self._refuge_set = set(self.refuge_nodes.tolist())
         self._hydrant_set = set(self.hydrant_nodes.tolist())
-        goals = np.concatenate([self.refuge_nodes, self.hydrant_nodes])
-        self.refill_table: PathTable | None = graph.table("refill", goals.tolist()) if goals.size else None
+        self.rejected_moves = 0  # moves the traffic simulator's validation refused (a tactics bug if > 0)
 
     @property
     def n(self) -> int:
@@ -105,11 +86,13 @@ class Brigades:
 
     # ---- where a brigade is -------------------------------------------------------------------------
     def area_node(self, b: int) -> int:
-        """The area brigade b is in: its node, or the nearer end of the edge it is walking."""
-        return area_of_walker(self.node[b], self.next[b], self.offset[b], self.edge_len[b])
+        return self.node[b]
 
     def area_nodes(self) -> list[int]:
-        return [self.area_node(b) for b in range(self.n)]
+        return list(self.node)
+
+    def area_id(self, b: int) -> int:
+        return int(self.graph.node_ids[self.node[b]])
 
     # ---- water --------------------------------------------------------------------------------------
     def refill(self, fieryness: np.ndarray) -> np.ndarray:
@@ -118,7 +101,7 @@ class Brigades:
         gained = np.zeros(self.n, dtype=np.int64)
         hydrant_taken: set[int] = set()
         for b in range(self.n):  # increasing id: the first brigade seen on a hydrant is its lowest id
-            a = self.area_node(b)
+            a = self.node[b]
             rate = 0
             if a in self._refuge_set:
                 if int(fieryness[a]) not in REFUGE_NO_REFILL_FIERYNESS:
@@ -163,79 +146,59 @@ class Brigades:
         return delivered, accepted
 
     # ---- movement -----------------------------------------------------------------------------------
-    def range_table(self, building: int) -> PathTable:
-        """Goal table for 'be within extinguish range of `building`': road areas within range (any area if
-        no road is), cached on the graph."""
-        key = ("range", int(building), self.config.max_distance)
-        t = self.graph._tables.get(key)
-        if t is None:
-            radius = float(self.config.max_distance) - RANGE_MARGIN_MM
-            goals = self.graph.nodes_within(self.building_xy[building], radius, roads_only=True)
-            if goals.size == 0:
-                goals = self.graph.nodes_within(self.building_xy[building], radius)
-            if goals.size == 0:  # a building always contains its own centre; keep this for odd inputs
-                goals = np.array([building], dtype=np.int64)
-            t = self.graph.table(key, goals.tolist())
-        return t
-
-    def move(self, b: int, table: PathTable) -> None:
-        """Walk brigade b up to its step distance towards the nearest goal of `table`."""
-        u, v, s, length, x, y = walk(
-            self.graph, table, self.node[b], self.next[b], self.offset[b], self.edge_len[b], self.speed[b]
-        )
-        self.node[b], self.next[b], self.offset[b], self.edge_len[b] = u, v, s, length
-        self.xy[b, 0], self.xy[b, 1] = x, y
-
-    # ---- tactics ------------------------------------------------------------------------------------
-    def update_refill_mode(self, b: int, refill_threshold: int | None = None) -> bool:
-        """Enter refill mode when the tank runs low, leave it once full (`agent.decision.rules`); returns
-        whether brigade b is refilling. Without a refuge or hydrant a brigade never enters it."""
-        w = int(self.water[b])
-        if self.refilling[b]:
-            if rules.refill_complete(w, self.config):
-                self.refilling[b] = False
-        elif self.refill_table is not None and rules.needs_refill(w, self.config, refill_threshold):
-            self.refilling[b] = True
-        return self.refilling[b]
-
-    def plan(
-        self, targets: Sequence[int | None], time: int, refill_threshold: int | None = None
-    ) -> list[Command]:
-        """One command per brigade from its target building (index or None); see the module docstring."""
-        if len(targets) != self.n:
-            raise ValueError(f"{len(targets)} targets for {self.n} brigades")
-        cfg = self.config
-        out: list[Command] = []
-        for b in range(self.n):
-            if time < IGNORE_UNTIL:
-                out.append(Command(REST))  # the kernel would drop anything sent now
-                continue
-            w = int(self.water[b])
-            if self.update_refill_mode(b, refill_threshold):
-                at = self.next[b] < 0 and self.refill_table.dist_list[self.node[b]] == 0.0
-                out.append(Command(REST) if at else Command(MOVE, goal=self.refill_table))
-                continue
-            target = targets[b]
-            if target is None:
-                out.append(Command(REST))
-                continue
-            target = int(target)
-            if rules.in_range(self.xy[b], self.building_xy[target], cfg):
-                amount = rules.extinguish_water(w, cfg)
-                # A zero-water request would be accepted yet deliver nothing: send nothing instead.
-                out.append(Command(EXTINGUISH, target, amount) if amount > 0 else Command(REST))
+    def move(self, b: int, path: Sequence[int], destination: tuple[int, int] = (-1, -1)) -> bool:
+        """Walk brigade b along `path` (area ids) as the traffic simulator does; False if the move is rejected."""
+        g = self.graph
+        here = self.node[b]
+        nodes: list[int] = []
+        for k, area in enumerate(path):
+            node = g.node_of.get(int(area))
+            if node is None:
+                return self._reject(b, f"{area} is not an area")
+            if k == 0 and node == here:
+                continue  # the agent's own area may lead the path
+            prev = nodes[-1] if nodes else here
+            if node not in g.neighbours[prev]:
+                return self._reject(b, f"{area} does not neighbour {int(g.node_ids[prev])}")
+            nodes.append(node)
+        xy = g._xy_list
+        waypoints = [(node, *xy[node]) for node in nodes]
+        if destination[0] != -1 or destination[1] != -1:
+            if not path:
+                return self._reject(b, "a destination point with an empty path")
+            last = nodes[-1] if nodes else here
+            if waypoints:
+                waypoints[-1] = (last, float(destination[0]), float(destination[1]))
             else:
-                out.append(Command(MOVE, goal=self.range_table(target)))
-        return out
+                waypoints = [(last, float(destination[0]), float(destination[1]))]
+        elif not nodes:
+            if not path:
+                return True  # nothing to walk
+            waypoints = [(here, *xy[here])]  # the own area alone: walk to its centre
+        x, y, node = walk_waypoints(float(self.xy[b, 0]), float(self.xy[b, 1]), here, waypoints, self.speed[b], xy)
+        self.xy[b, 0], self.xy[b, 1] = x, y
+        self.node[b] = node
+        return True
 
-    def execute(self, commands: Sequence[Command], fieryness: np.ndarray, n_buildings: int) -> tuple[np.ndarray, int]:
-        """Apply one step's commands in kernel order: refill, extinguish, then movement.
+    def _reject(self, b: int, why: str) -> bool:
+        self.rejected_moves += 1
+        log.debug("brigade %d: move rejected (%s)", int(self.ids[b]), why)
+        return False
 
-        Returns water delivered per building and the number of accepted extinguish requests."""
+    def execute(self, commands: Sequence[Command | None], fieryness: np.ndarray, time: int,
+                building_index: dict[int, int]) -> tuple[np.ndarray, int, int]:
+        """Apply one step's commands (one per brigade, None: nothing sent) in kernel order: refill, extinguish,
+        then movement. `building_index`: building id -> index. Returns water delivered per building, the
+        number of extinguish commands sent and the number accepted."""
+        if len(commands) not in (0, self.n):
+            raise ValueError(f"{len(commands)} commands for {self.n} brigades")
         self.refill(fieryness)
-        requests = [(b, c.building, c.water) for b, c in enumerate(commands) if c.kind == EXTINGUISH]
-        delivered, accepted = self.extinguish(requests, n_buildings)
+        if time < IGNORE_UNTIL or not commands:
+            return np.zeros(self.n_buildings, dtype=np.int64), 0, 0  # the kernel drops anything sent now
+        requests = [(b, building_index.get(int(c.target), -1), c.water) for b, c in enumerate(commands)
+                    if isinstance(c, Extinguish)]
+        delivered, accepted = self.extinguish(requests, self.n_buildings)
         for b, c in enumerate(commands):
-            if c.kind == MOVE and c.goal is not None:
-                self.move(b, c.goal)
-        return delivered, accepted
+            if isinstance(c, Move):
+                self.move(b, c.path, c.destination)
+        return delivered, len(requests), accepted

@@ -24,6 +24,7 @@ Simplifications (documented choices):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,41 +216,37 @@ class CivilianWalk:
     (measured on kernel traces); civilians inside a refuge stay there."""
 
     def __init__(self, civilians: Civilians, graph, start_nodes, refuge_nodes, speed_mm: float) -> None:
-        from sim_lite.roads import area_of_walker, walk
-
-        self._walk, self._area_of = walk, area_of_walker
         self.civ = civilians
         self.graph = graph
         self.speed = float(speed_mm)
-        n = civilians.n
-        self.node = [int(s) for s in start_nodes]
-        self.next = [-1] * n
-        self.offset = [0.0] * n
-        self.edge_len = [0.0] * n
+        self.area = [int(s) for s in start_nodes]
         refuges = [int(r) for r in refuge_nodes]
-        self.table = graph.table("refuges", refuges) if refuges else None
+        # The route to the nearest refuge comes from the one path module (`RoadGraph.area_graph`).
+        self.tree = graph.area_graph.tree_to(refuges) if refuges else None
         self._refuges = set(refuges)
         self._n_buildings = graph.n_buildings
 
     def step(self) -> None:
         """Move every civilian that is alive, undamaged, unburied and not yet in a refuge."""
+        from sim_lite.roads import follow_tree
+
         civ = self.civ
-        if self.table is None:
+        if self.tree is None:
             return
+        dist, nxt = self.tree
         movers = np.flatnonzero(
             (civ.hp > 0) & (civ.damage == 0) & (civ.buriedness == 0) & ~civ.in_refuge & ~(civ.d > 0).any(axis=1)
         )
         for c in movers.tolist():
-            if not np.isfinite(self.table.dist_list[self.node[c]]):
+            if not math.isfinite(dist[self.area[c]]):
                 continue  # no road to a refuge: stay
-            u, v, s, length, x, y = self._walk(
-                self.graph, self.table, self.node[c], self.next[c], self.offset[c], self.edge_len[c], self.speed
-            )
-            self.node[c], self.next[c], self.offset[c], self.edge_len[c] = u, v, s, length
+            x, y, area = follow_tree(self.graph, nxt, float(civ.xy[c, 0]), float(civ.xy[c, 1]), self.area[c],
+                                     self.speed)
+            self.area[c] = area
             civ.xy[c] = (x, y)
-            area = self._area_of(u, v, s, length)
             civ.building[c] = area if area < self._n_buildings else -1
             civ.in_building[c] = area < self._n_buildings
-            civ.in_refuge[c] = v < 0 and u in self._refuges
+            cx, cy = self.graph._xy_list[area]
+            civ.in_refuge[c] = area in self._refuges and x == cx and y == cy
         if movers.size:
             civ._safe = np.where(civ.building >= 0, civ.building, 0)

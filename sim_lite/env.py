@@ -1,14 +1,15 @@
 """Episodes in sim_lite: a Gymnasium-shaped environment driven by the decision module through `FireView`.
 
 ``env = FireEnv(city)``; ``views, info = env.reset(seed=...)``; then each step
-``views, reward, terminated, truncated, info = env.step(targets)`` with one target building index (or None)
-per brigade. ``views`` is the team's `FireView` (brigades indexed by ``me``); ``reward`` is
-`agent.decision.reward.step_reward(view).total`.
+``views, reward, terminated, truncated, info = env.step(commands)`` with one `agent.tactics` command (or None:
+nothing sent) per brigade; `run_episode` gets them from the team's tactics (`env.team(strategy)`,
+`sim_lite.team`), the same tactics the live agent plays, so sim_lite decides nothing itself. ``views`` is
+the team's `FireView` (brigades indexed by ``me``); ``reward`` is `agent.decision.reward.step_reward(view).total`.
 
 One call of `step` is kernel step t = time + 1, in the kernel's order (SIMULATION.md §1.5, §2, §4.4):
 
 1. ignitions flagged during t − 1 are applied (inflammable, fieryness 0 or 4);
-2. the tactics turn targets into commands (dropped while t < 3, `kernel.agents.ignoreuntil`);
+2. the brigades' commands (dropped while t < 3, `kernel.agents.ignoreuntil`);
 3. refill, then extinguish validation, from the positions at the end of t − 1; movement of the brigades
    that did not extinguish;
 4. the fire model's step with the accepted water;
@@ -58,7 +59,8 @@ import numpy as np
 
 from agent.decision.reward import RewardParts, step_reward
 from agent.fireview import FireConfig, FireView, on_fire
-from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
+from agent.tactics import Command
+from sim_lite.brigades import MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
 from sim_lite.city import HYDRANT, REFUGE, City, Scenario
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
@@ -71,8 +73,9 @@ from sim_lite.perception import (
     round_to_precision,
 )
 from sim_lite.rcrs_cfg import read_cfgs
-from sim_lite.roads import RoadGraph
+from sim_lite.roads import road_graph
 from sim_lite.score import Score, Scorer
+from sim_lite.team import SharedTeam, tactical_map
 from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
@@ -193,8 +196,7 @@ class FireEnv:
         self.belief: TeamBelief | None = None
         self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
         self._last_scheduled = max(self.ignite_at, default=0)
-        self.refill_threshold: int | None = None  # None: agent.decision.rules' default; strategies may set it
-        self.graph = RoadGraph(city)
+        self.graph = road_graph(city)
         self._n_buildings = city.n_buildings
         self._inflammable = city.inflammable
         self._refuge_mask = city.building_urn == REFUGE
@@ -267,7 +269,6 @@ class FireEnv:
         self._brokenness = np.zeros(self._n_buildings, dtype=np.int64)
         self._fier = np.asarray(self.fire.fieryness, dtype=np.int64).copy()
         self._temp = np.asarray(self.fire.temperature, dtype=np.float64).copy()
-        self._update_refill_mode()
         if self.sight is not None:
             self.belief = TeamBelief(self._n_buildings, self.civilians.ids, self.perception_config)
             self._civ_sight: dict[tuple[float, float], np.ndarray] = {}
@@ -278,7 +279,8 @@ class FireEnv:
         self.final_score = score
         return view, info
 
-    def step(self, targets: Sequence[int | None]) -> tuple[FireView, float, bool, bool, dict[str, Any]]:
+    def step(self, commands: Sequence[Command | None]) -> tuple[FireView, float, bool, bool, dict[str, Any]]:
+        """One kernel step with one `agent.tactics` command per brigade (None: nothing sent; [] for none)."""
         if self.fire is None:
             raise RuntimeError("call reset() before step()")
         t = self.time + 1
@@ -291,8 +293,7 @@ class FireEnv:
             if lit.size:
                 fire.ignite(lit)
             self._pending = np.zeros(0, dtype=np.int64)
-        commands = self.brigades.plan(targets, t, self.refill_threshold)
-        delivered, accepted = self.brigades.execute(commands, self._fier, self._n_buildings)
+        delivered, sent, accepted = self.brigades.execute(commands, self._fier, t, self.static.index_of)
         fire.step(delivered)
         prev = self._fier
         if self.collapse:
@@ -304,11 +305,9 @@ class FireEnv:
         self._fier = np.asarray(fire.fieryness, dtype=np.int64).copy()
         self._temp = np.asarray(fire.temperature, dtype=np.float64).copy()
         self.time = t
-        self._update_refill_mode()
         view = self._view()
         parts = step_reward(view)
         score = self._scorer.score(self._fier, self.civilians.hp)
-        sent = sum(1 for c in commands if c.kind == EXTINGUISH)
         info = StepInfo(t, parts, score, np.bincount(self._fier, minlength=9), sent, accepted, int(delivered.sum()))
         self.last_view, self.last_score = view, score
         self.final_score = score
@@ -328,15 +327,15 @@ class FireEnv:
             raise ValueError(f"building indices out of range 0..{self._n_buildings - 1}: {idx.tolist()}")
         self._pending = np.unique(np.concatenate([self._pending, idx]))
 
-    def awaiting_target(self, me: int) -> bool:
-        """True when brigade `me`'s next command will use a target: commands are accepted at the next step
-        and the brigade is not busy refilling. A learning policy should `observe` instead of `choose` otherwise."""
-        return self.time + 1 >= IGNORE_UNTIL and not self.brigades.refilling[me]
+    def brigade_areas(self) -> list[int]:
+        """The area id each brigade stands in now."""
+        ids = self.graph.node_ids
+        return [int(ids[k]) for k in self.brigades.node]
 
-    def _update_refill_mode(self) -> None:
-        """Refill modes after the step, so `awaiting_target` answers for the next one."""
-        for k in range(self.brigades.n):
-            self.brigades.update_refill_mode(k, self.refill_threshold)
+    def team(self, strategy: Any) -> SharedTeam:
+        """The team's tactics for the episode just reset (`sim_lite.team`), playing `strategy`."""
+        tmap = tactical_map(self.city, self.graph, self.perception_config, self.config)
+        return SharedTeam(tmap, strategy, self.brigade_ids.tolist(), self.config)
 
     def _project_to_end(self, view: FireView) -> dict[str, Any]:
         """Scores at `steps` and the step rewards of the steps left, once the fire is over for good.
@@ -485,19 +484,16 @@ def run_episode(
     history: bool = False,
     on_step: Callable[[FireView, dict[str, Any]], None] | None = None,
 ) -> EpisodeResult:
-    """Run one episode with a strategy or policy (anything with ``choose(view, me)``).
+    """Run one episode with a strategy or policy (anything with ``choose(view, me)``), played by the team's
+    tactics (`agent.tactics` through `sim_lite.team.SharedTeam`), as the live agent plays it.
 
-    The strategy's ``refill_threshold(config)`` (if any) drives the tactics' refill rule. Each step every
-    brigade whose next command uses a target gets ``choose``; the others (refilling, or before the kernel
-    accepts commands) get ``observe(view, me)`` if the strategy has it, so a learner still sees their reward.
+    The strategy's ``refill_threshold(config)`` (if any) drives the tactics' refill rule; a learner gets
+    ``choose`` when the tactics need a target and ``observe(view, me)`` while its brigade refills.
     ``end_episode(final_view)`` is called at the end if the strategy has it.
     """
     started = _time.perf_counter()
     view, info = env.reset(seed=seed)
-    threshold = getattr(strategy, "refill_threshold", None)
-    env.refill_threshold = threshold(env.config) if callable(threshold) else None
-    env._update_refill_mode()
-    observe = getattr(strategy, "observe", None)
+    team = env.team(strategy)
     keys = ("water_damage", "fiery", "burnt_out", "civilians", "total")
     parts_sum = dict.fromkeys(keys, 0.0)
     reward_sum = 0.0
@@ -505,17 +501,9 @@ def run_episode(
     hist: list[dict[str, Any]] = []
     rest = 0.0
     terminated = truncated = False
-    n = env.n_brigades
     while not (terminated or truncated):
-        targets: list[int | None] = []
-        for me in range(n):
-            if env.awaiting_target(me):
-                targets.append(strategy.choose(view, me))
-            else:
-                if observe is not None:
-                    observe(view, me)
-                targets.append(None)
-        view, reward, terminated, truncated, info = env.step(targets)
+        commands = team.commands(view, env.brigade_areas())
+        view, reward, terminated, truncated, info = env.step(commands)
         reward_sum += reward
         for k in keys:
             parts_sum[k] += info["reward_parts"][k]

@@ -1,8 +1,9 @@
-"""Water rules at their limits, refill, movement and tactics of sim_lite's brigades."""
+"""The kernel's execution of brigade commands in sim_lite: water rules at their limits, refill, movement."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,8 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agent.decision import rules
-from agent.fireview import INFERNO, UNBURNT, FireConfig
-from sim_lite.brigades import EXTINGUISH, IGNORE_UNTIL, MOVE, MOVE_MM_PER_STEP, REST, Brigades
+from agent.fireview import INFERNO, FireConfig
+from agent.tactics import Extinguish, Move, Refill, Rest
+from sim_lite.brigades import IGNORE_UNTIL, MOVE_MM_PER_STEP, Brigades
 from sim_lite.city import HYDRANT, REFUGE, City
 from sim_lite.roads import RoadGraph
 
@@ -120,109 +122,101 @@ def test_brigade_ids_must_be_sorted() -> None:
         make(city, [100, 100], ids=[9, 3])
 
 
-# ---- movement -----------------------------------------------------------------------------------------------
+# ---- movement (the traffic simulator's validation and walk) ---------------------------------------------------
+
+
+def street_path(frm: int, to: int) -> tuple[int, ...]:
+    step = 1 if to >= frm else -1
+    return tuple(range(frm, to + step, step))
 
 
 def test_walks_42_m_per_step_along_the_street() -> None:
     city = line_city(n_roads=12, building_at=(11,))
     b = make(city, [100])
-    table = b.graph.table("end", [b.graph.node(111)])
     start_x = b.xy[0, 0]
-    b.move(0, table)
+    assert b.move(0, street_path(100, 111))
     assert b.xy[0, 0] - start_x == pytest.approx(MOVE_MM_PER_STEP)
     assert b.xy[0, 1] == 5000
     steps = 1
-    while b.next[0] >= 0 or b.node[0] != b.graph.node(111):
-        b.move(0, table)
+    while b.xy[0, 0] != 115000:
+        assert b.move(0, street_path(b.area_id(0), 111))  # each step the path starts at the area we are in
         steps += 1
-    assert steps == math.ceil(110000 / MOVE_MM_PER_STEP)
-    b.move(0, table)  # at the goal it stays put
-    assert b.xy[0, 0] == 115000
+    assert steps == math.ceil(110000 / MOVE_MM_PER_STEP) and b.area_id(0) == 111
 
 
-def test_turns_back_mid_edge_when_the_goal_is_behind() -> None:
+def test_a_stop_between_two_areas_counts_as_the_nearer_one() -> None:
     city = line_city(n_roads=12, building_at=(0,))
     b = make(city, [100])
-    g = b.graph
-    b.move(0, g.table("east", [g.node(111)]))  # now 2 m past road 104's centre, heading to 105
-    x = b.xy[0, 0]
-    b.move(0, g.table("west", [g.node(100)]))
-    assert b.xy[0, 0] == pytest.approx(x - MOVE_MM_PER_STEP)
+    b.speed[0] = 14000.0  # 1.4 areas: stops 4 m past road 101's centre, nearer 101 than 102
+    assert b.move(0, street_path(100, 105))
+    assert b.xy[0, 0] == pytest.approx(19000.0) and b.area_id(0) == 101
+    b.speed[0] = 7000.0  # from 19 m to 26 m: now nearer road 102's centre (25 m)
+    assert b.move(0, street_path(101, 105))
+    assert b.xy[0, 0] == pytest.approx(26000.0) and b.area_id(0) == 102
+    # turning back walks straight from where it stands (no detour through the area's centre)
+    assert b.move(0, street_path(102, 100))
+    assert b.xy[0, 0] == pytest.approx(19000.0) and b.area_id(0) == 101
 
 
-def test_road_distances_match_floyd_warshall_on_a_generated_city() -> None:
-    from sim_lite.procgen import generate_city
-
-    city = generate_city(np.random.default_rng(3), blocks=(2, 2))
-    g = RoadGraph(city)
-    n = g.n_nodes
-    d = np.full((n, n), np.inf)
-    np.fill_diagonal(d, 0.0)
-    for u in range(n):
-        for v, w in g.adj[u]:
-            d[u, v] = w
-    for k in range(n):
-        d = np.minimum(d, d[:, k : k + 1] + d[k : k + 1, :])
-    for goal in (0, 5, n - 1):
-        table = g.table(("fw", goal), [goal])
-        np.testing.assert_allclose(table.dist, d[:, goal])
-        path = g.path(0, table)
-        assert path[0] == 0 and path[-1] == goal
-        assert sum(g.edge_length(u, v) for u, v in zip(path, path[1:], strict=False)) == pytest.approx(d[0, goal])
-
-
-# ---- tactics ------------------------------------------------------------------------------------------------
-
-
-def test_commands_before_ignoreuntil_are_rest() -> None:
-    city = line_city(building_at=(0,))
+def test_invalid_paths_are_rejected_whole_as_the_kernel_does() -> None:
+    city = line_city(n_roads=12, building_at=(0,))
     b = make(city, [100])
+    x0 = b.xy[0].copy()
+    assert not b.move(0, (102, 103))  # 102 does not neighbour the area we stand in
+    assert not b.move(0, (100, 101, 103))  # a break in the chain
+    assert not b.move(0, (100, 101, 999))  # not an area
+    assert not b.move(0, (), destination=(20000, 5000))  # a point with an empty path
+    assert b.rejected_moves == 4 and (b.xy[0] == x0).all() and b.area_id(0) == 100
+    assert b.move(0, (101, 102))  # our own area may lead the path, but need not
+    assert b.area_id(0) == 102 and b.rejected_moves == 4
+
+
+def test_a_destination_point_and_the_own_area_alone() -> None:
+    city = line_city(n_roads=12, building_at=(0,))
+    b = make(city, [100])
+    assert b.move(0, (100, 101), destination=(18000, 7000))  # to a point in the last area, not its centre
+    assert tuple(b.xy[0]) == (18000.0, 7000.0) and b.area_id(0) == 101
+    assert b.move(0, (101,))  # the own area alone, no point: back to its centre
+    assert tuple(b.xy[0]) == (15000.0, 5000.0)
+    assert b.move(0, (101,), destination=(12000, 3000))  # a point inside the own area
+    assert tuple(b.xy[0]) == (12000.0, 3000.0) and b.area_id(0) == 101
+
+
+def test_execute_drops_commands_before_ignoreuntil_but_refills_and_validates_in_order() -> None:
+    city = line_city(n_roads=12, building_at=(0, 3), refuge_at=(3,))
+    b = make(city, [4, 100])  # brigade 0 inside the refuge (id 4), brigade 1 under building 1
+    b.water[:] = [0, 15000]
+    fier = np.zeros(2, dtype=np.int64)
+    index = {1: 0, 4: 1}
+    shots = [Refill(4), Extinguish(1, 3000)]
     for t in range(1, IGNORE_UNTIL):
-        assert b.plan([0], t)[0].kind == REST
-    c = b.plan([0], IGNORE_UNTIL)[0]
-    assert c.kind == EXTINGUISH and c.water == rules.extinguish_water(15000, CFG) and c.building == 0
+        delivered, sent, accepted = b.execute(shots, fier, t, index)
+        assert (sent, accepted, int(delivered.sum())) == (0, 0, 0)  # the kernel drops them
+    assert b.water[0] == 1500 * (IGNORE_UNTIL - 1)  # the refuge refills whatever is sent
+    delivered, sent, accepted = b.execute([Rest(), Extinguish(1, 3000)], fier, IGNORE_UNTIL, index)
+    assert (sent, accepted, int(delivered[0])) == (1, 1, 3000) and b.water[1] == 12000
+    # not a building, or more than max-sum: rejected whole; a Move beside it still walks
+    delivered, sent, accepted = b.execute([Move((4, 103)), Extinguish(100, 3000)], fier, 4, index)
+    assert (sent, accepted) == (1, 0) and b.water[1] == 12000 and b.area_id(0) == 103
 
 
-def test_out_of_range_target_means_walk_until_in_range_then_extinguish() -> None:
-    city = line_city(n_roads=12, building_at=(0, 11))
-    b = make(city, [100])
-    target = 1  # building above road 111, 110 m away
-    kinds = []
-    for t in range(3, 10):
-        cmds = b.plan([target], t)
-        kinds.append(cmds[0].kind)
-        b.execute(cmds, np.zeros(2, dtype=np.int64), 2)
-    assert kinds[0] == MOVE and EXTINGUISH in kinds
-    first = kinds.index(EXTINGUISH)
-    assert all(k == MOVE for k in kinds[:first]) and all(k == EXTINGUISH for k in kinds[first:])
-    d = math.hypot(*(b.xy[0] - city.building_xy[target]))
-    assert d <= CFG.max_distance
+def test_the_executor_holds_no_tactics_of_its_own() -> None:
+    """sim_lite decides nothing: no module of it searches paths (heapq), asks the refill rules, sizes a shot
+    or picks a spot in range; those are `agent.tactics`' (via `sim_lite.team`)."""
+    import sim_lite
 
-
-def test_needs_refill_goes_to_nearest_refill_point_and_stays_until_full() -> None:
-    # refuge above road 0, hydrant on road 9; brigade on road 6 with too little water: the hydrant is nearer
-    city = line_city(n_roads=12, building_at=(0, 11), refuge_at=(0,), hydrant_at=(9,))
-    b = make(city, [106])
-    b.water[0] = rules.refill_threshold(CFG)
-    assert rules.needs_refill(int(b.water[0]), CFG)
-    fier = np.full(2, UNBURNT, dtype=np.int64)
-    cmds = b.plan([1], 3)
-    assert cmds[0].kind == MOVE and b.refilling[0]
-    t = 3
-    while b.water[0] < CFG.tank_maximum:
-        b.execute(b.plan([1], t), fier, 2)
-        t += 1
-        assert t < 200
-    assert b.graph.node_ids[b.area_node(0)] == 109  # it refilled on the hydrant
-    # full again: the next command serves the target
-    assert not b.refilling[0] or b.plan([1], t)[0].kind != REST
-    assert b.plan([1], t + 1)[0].kind in (MOVE, EXTINGUISH) and not b.refilling[0]
-
-
-def test_no_target_means_rest() -> None:
-    city = line_city(building_at=(0,))
-    b = make(city, [100])
-    assert b.plan([None], 5)[0].kind == REST
+    root = Path(sim_lite.__file__).parent
+    decisions = ("heapq", "needs_refill", "refill_complete", "extinguish_water",
+                 "def plan", "range_table", "nearest(", "tree_to(")
+    found = {}
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_text()
+        hits = [d for d in decisions if d in text]
+        if path.name == "civilians.py":  # civilians walk to the nearest refuge on the one path module's tree
+            hits = [h for h in hits if h != "tree_to("]
+        if hits:
+            found[path.name] = hits
+    assert found == {}
 
 
 # ---- the real test map ----------------------------------------------------------------------------------------
@@ -235,38 +229,21 @@ def test_map(maps_dir):
     return load_map(maps_dir / "test")
 
 
-def test_paths_on_the_test_map_follow_passable_edges(test_map: City) -> None:
+def test_the_path_module_walks_passable_edges_on_the_test_map(test_map: City) -> None:
     g = RoadGraph(test_map)
     assert g.components() == 1
     refuges = [g.node(r) for r in test_map.scenario.refuges]
-    table = g.table("refuges", refuges)
+    dist, nxt = g.area_graph.tree_to(refuges)
+    b = make(test_map, [test_map.scenario.fire_brigades[0]])
     for start in range(g.n_nodes):
-        path = g.path(start, table)
-        assert path and path[-1] in refuges
-        length = 0.0
-        for u, v in zip(path, path[1:], strict=False):
-            assert int(g.node_ids[v]) in test_map.area_neighbours[int(g.node_ids[u])] or \
-                int(g.node_ids[u]) in test_map.area_neighbours[int(g.node_ids[v])]
-            length += float(np.hypot(*(g.node_xy[u] - g.node_xy[v])))
-        assert length == pytest.approx(table.dist[start])
-        # no neighbour offers a shorter way (Bellman optimality)
-        for v, w in g.adj[start]:
-            assert table.dist[start] <= table.dist[v] + w + 1e-6
-
-
-def test_brigade_walks_from_its_start_to_a_refuge_on_the_test_map(test_map: City) -> None:
-    start = test_map.scenario.fire_brigades[0]
-    b = make(test_map, [start])
-    table = b.refill_table
-    dist = table.dist[b.node[0]]
-    steps = 0
-    while b.next[0] >= 0 or table.dist_list[b.node[0]] > 0:
-        b.move(0, table)
-        steps += 1
-        assert steps < 100
-    assert steps == math.ceil(dist / MOVE_MM_PER_STEP)
-    assert int(b.graph.node_ids[b.area_node(0)]) in test_map.scenario.refuges
-
+        path = [start]
+        while nxt[path[-1]] >= 0:
+            path.append(nxt[path[-1]])
+        assert path[-1] in refuges
+        ids = tuple(int(g.node_ids[k]) for k in path)
+        b.node[0], b.xy[0] = start, g.node_xy[start]
+        assert b.move(0, ids)  # every shortest path the tactics can send passes the kernel's validation
+    assert b.rejected_moves == 0
 
 
 @settings(max_examples=150, deadline=None)

@@ -61,12 +61,11 @@ def test_reward_info_and_scores_match_their_definitions(test_map) -> None:
     view, info = env.reset(seed=3)
     scorer = Scorer(city.ground_area * city.floors, city.importance)
     assert view.time == 0 and info["time"] == 0
-    strategy = make_strategy("extinguish_nearest_to_me")
+    team = env.team(make_strategy("extinguish_nearest_to_me"))
     truncated = False
     water_before = view.brigade_water.copy()
     while not truncated:
-        targets = [strategy.choose(view, me) if env.awaiting_target(me) else None for me in range(2)]
-        view, reward, terminated, truncated, info = env.step(targets)
+        view, reward, terminated, truncated, info = env.step(team.commands(view, env.brigade_areas()))
         assert not terminated
         assert reward == step_reward(view).total
         assert info["reward_parts"] == step_reward(view).to_json()

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from agent.fireview import MINOR_DAMAGE
+from agent.tactics import Extinguish
 from protocol.messages import AKExtinguish, KAConnectOK, KASense, decode_message
 from protocol.trace import iter_trace
 from protocol.urn import PropertyURN as P
@@ -91,14 +92,15 @@ def test_testfire_replay_water_and_extinguish_step(testfire) -> None:
     kernel_out = 7  # 905 shows code 5 from the state after step 7 (sense 8)
     env = FireEnv(city, params=params, early_termination=False, steps=12)
     b905 = city.building_index(905)
+    sent = {c.time: Extinguish(c.target, c.water) for c in extinguish}
     out_steps = []
     for seed in range(4):
         view, _ = env.reset(seed=seed)
         assert [int(x) for x in view.brigade_xy[0]] == [own[1][P.X], own[1][P.Y]]  # same start point
         out = None
         for t in range(1, 9):
-            # the trace's brigade aims at 905 until its tank is empty (commands of times 2..7)
-            view, *_ = env.step([b905 if t <= 7 else None])
+            # the trace's own extinguish commands, each in the step of its time (those before 3 are dropped)
+            view, *_ = env.step([sent.get(t)])
             assert int(view.brigade_water[0]) == kernel_water[t], f"seed {seed}, step {t}"
             if out is None and view.fieryness[b905] == MINOR_DAMAGE:
                 out = t

@@ -1,0 +1,112 @@
+"""sim_lite's fire-brigade team: `agent.tactics`, driven the way the live agent drives it.
+
+sim_lite makes no decision of its own. This adapter turns what the team knows after a step (the team's
+`FireView` with `last_seen`, every brigade's area, position and water) and a strategy into one
+`agent.tactics` command per brigade, with one `tactics.Memory` per brigade and one `tactics.TeamBoard` for
+the team: one belief and one board, as the live agent's `connect --team shared` plays. The rules both worlds
+need (chooser, refill threshold, refill places, rests) are `agent.team`'s.
+
+The `TacticalMap` (vantages, lookouts, line of sight) is built per episode from parts made once per city and
+kept while the city lives: the path module (`RoadGraph.area_graph`, node k = area index k) and the line of
+sight from every area centre, which is `sim_lite.perception`'s — the kernel's rays on this city's outlines,
+disk-cached for the large maps. A new map per episode keeps episodes independent (the tactics learn wrong
+vantages and unreachable lookouts as they play), so one seed gives one episode, bit for bit.
+
+Time: the view after step t has ``time == t`` and the commands chosen on it run in step t + 1. The tactics get
+``time = t``, so a building seen in that step's perception has age 0, as it has live (the kernel stamps the
+KASense of t + 1 with the state at the end of t). Nothing is decided for a step before
+`kernel.agents.ignoreuntil`, as live.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from agent import tactics
+from agent import team as team_rules
+from agent.fireview import FireConfig, FireView
+from agent.sight import SightMap
+from sim_lite.brigades import IGNORE_UNTIL
+from sim_lite.city import City
+from sim_lite.perception import PerceptionConfig, line_of_sight
+from sim_lite.roads import RoadGraph
+
+_SIGHT_MAPS: weakref.WeakKeyDictionary[City, dict[PerceptionConfig, SightMap]] = weakref.WeakKeyDictionary()
+
+
+def sight_map(city: City, graph: RoadGraph, config: PerceptionConfig) -> SightMap:
+    """Which buildings each area centre sees (node order), from sim_lite's line of sight; once per city."""
+    per_city = _SIGHT_MAPS.setdefault(city, {})
+    hit = per_city.get(config)
+    if hit is None:
+        los = line_of_sight(city, config)
+        rows = []
+        for k, (x, y) in enumerate(graph._xy_list):
+            seen = los.buildings_seen(x, y)
+            if k < graph.n_buildings:  # standing inside a building one perceives it
+                seen = np.union1d(seen, [k])
+            rows.append(np.asarray(seen, dtype=np.int64))
+        hit = per_city[config] = SightMap.from_rows(rows, city.n_buildings, float(config.max_distance))
+    return hit
+
+
+def tactical_map(city: City, graph: RoadGraph, perception: PerceptionConfig, fire: FireConfig
+                 ) -> tactics.TacticalMap:
+    """A fresh `TacticalMap` for one episode on `city` (its costly parts are shared, see the module docstring)."""
+    static = city.map_static()
+    return tactics.TacticalMap.from_outlines(
+        static, graph.node_ids.tolist(), graph.node_xy, [() for _ in range(graph.n_nodes)],
+        static.refuge_ids.tolist(), static.hydrant_ids.tolist(), fire,
+        view_distance=float(perception.max_distance), ray_count=int(perception.ray_count),
+        graph=graph.area_graph, sight=sight_map(city, graph, perception),
+    )
+
+
+class SharedTeam:
+    """The team's tactics for one episode: `commands(view, areas)` once per step."""
+
+    def __init__(self, tmap: tactics.TacticalMap, strategy: Any, brigade_ids: Sequence[int],
+                 config: FireConfig) -> None:
+        self.map = tmap
+        self.strategy = strategy
+        self.ids = [int(b) for b in brigade_ids]
+        self.memories = [tactics.Memory() for _ in self.ids]
+        self.board = tactics.TeamBoard()
+        self.choosers = [team_rules.chooser(strategy, k) for k in range(len(self.ids))]
+        self.threshold = team_rules.refill_threshold(strategy, config)
+        self.last: list[tactics.Command | None] = [None] * len(self.ids)
+
+    def commands(self, view: FireView, areas: Sequence[int]) -> list[tactics.Command | None]:
+        """One command per brigade (None: nothing sent, before `ignoreuntil`) for the step after `view`;
+        `areas[k]`: the area id brigade k stands in."""
+        step = view.time + 1
+        n = len(self.ids)
+        if step < IGNORE_UNTIL:
+            self.last = [None] * n
+            return list(self.last)
+        static = view.static
+        last_seen = view.last_seen if view.last_seen is not None else np.full(static.n_buildings, view.time)
+        refuge_idx = [static.index_of[int(r)] for r in static.refuge_ids]
+        refuges = list(zip(static.refuge_ids.tolist(), view.fieryness[refuge_idx].tolist(), strict=True))
+        hydrants = static.hydrant_ids.tolist()
+        out: list[tactics.Command | None] = []
+        for k, bid in enumerate(self.ids):
+            xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
+            mem = self.memories[k]
+
+            def decide(k: int = k, bid: int = bid, xy: tuple[float, float] = xy, mem=mem) -> tactics.Command:
+                situation = tactics.Situation(
+                    map=self.map, view=view, last_seen=last_seen, time=view.time,
+                    me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
+                    memory=mem, board=self.board, chooser=self.choosers[k], refill_threshold=self.threshold,
+                    refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
+                )
+                return tactics.decide(situation)
+
+            out.append(team_rules.play(self.strategy, mem, step, xy, decide))
+        self.last = out
+        return list(out)
