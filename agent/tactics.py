@@ -40,6 +40,7 @@ import heapq
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -90,6 +91,8 @@ NON_VANTAGE_PENALTY_MM = 40000.0
 KEEP_LOOKOUT_FROM = 4
 #: Steps a building may go unseen before a fight that would take the whole team leaves one brigade out.
 LOOKOUT_AFTER = 15
+#: Routes kept per map (`TacticalMap.route`); beyond this the cache starts again.
+ROUTE_CACHE_SIZE = 20000
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
@@ -264,9 +267,20 @@ class TacticalMap:
         for v, incoming in enumerate(graph._incoming):
             for u, w in incoming:
                 self._out[u].append((v, w))
+        #: Routes found so far, (start, goal) -> area ids, and bounded searches, (start, -1 - limit) -> their
+        #: result: both depend on the map alone, and patrolling brigades ask for the same ones again and again.
+        #: Worlds that rebuild the map for the same city may share it.
+        self.routes: dict[tuple[int, int], Any] = {}
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
-        """Areas within path length `limit` of area index `start`: (distance, previous area) by index."""
+        """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
+        with the routes; callers only read them)."""
+        key = (start, -1 - int(limit))
+        hit = self.routes.get(key)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
+        if len(self.routes) > ROUTE_CACHE_SIZE:
+            self.routes.clear()
         dist = {start: 0.0}
         prev: dict[int, int] = {}
         heap = [(0.0, start)]
@@ -281,11 +295,23 @@ class TacticalMap:
                     dist[v] = nd
                     prev[v] = u
                     heapq.heappush(heap, (nd, v))
+        self.routes[key] = (dist, prev)  # type: ignore[assignment]
         return dist, prev
 
     def route(self, start: int, goal: int) -> list[int] | None:
         """Shortest path (area ids) between two area indices, by A* with the straight line as the bound:
         a one-off query explores a corridor instead of the whole map."""
+        key = (start, goal)
+        if key in self.routes:
+            hit = self.routes[key]
+            return None if hit is None else list(hit)
+        if len(self.routes) > ROUTE_CACHE_SIZE:
+            self.routes.clear()
+        found = self._a_star(start, goal)
+        self.routes[key] = found
+        return None if found is None else list(found)
+
+    def _a_star(self, start: int, goal: int) -> list[int] | None:
         xy = self.graph.xy
         gx, gy = xy[goal]
 

@@ -7,8 +7,8 @@ the team: one belief and one board, as the live agent's `connect --team shared` 
 need (chooser, refill threshold, refill places, rests) are `agent.team`'s.
 
 The `TacticalMap` (vantages, lookouts, line of sight) is built per episode from parts made once per city and
-kept while the city lives: the path module (`RoadGraph.area_graph`, node k = area index k) and the line of
-sight from every area centre, which is `sim_lite.perception`'s — the kernel's rays on this city's outlines,
+kept while the city lives: the path module (`RoadGraph.area_graph`, node k = area index k, and the routes the
+tactics found), and the line of sight from every area centre, which is `sim_lite.perception`'s — the kernel's rays on this city's outlines,
 disk-cached for the large maps. A new map per episode keeps episodes independent (the tactics learn wrong
 vantages and unreachable lookouts as they play), so one seed gives one episode, bit for bit.
 
@@ -35,6 +35,7 @@ from sim_lite.city import City
 from sim_lite.perception import PerceptionConfig, line_of_sight
 from sim_lite.roads import RoadGraph
 
+_ROUTES: weakref.WeakKeyDictionary[City, dict] = weakref.WeakKeyDictionary()
 _SIGHT_MAPS: weakref.WeakKeyDictionary[City, dict[PerceptionConfig, SightMap]] = weakref.WeakKeyDictionary()
 
 
@@ -58,12 +59,14 @@ def tactical_map(city: City, graph: RoadGraph, perception: PerceptionConfig, fir
                  ) -> tactics.TacticalMap:
     """A fresh `TacticalMap` for one episode on `city` (its costly parts are shared, see the module docstring)."""
     static = city.map_static()
-    return tactics.TacticalMap.from_outlines(
+    tmap = tactics.TacticalMap.from_outlines(
         static, graph.node_ids.tolist(), graph.node_xy, [() for _ in range(graph.n_nodes)],
         static.refuge_ids.tolist(), static.hydrant_ids.tolist(), fire,
         view_distance=float(perception.max_distance), ray_count=int(perception.ray_count),
         graph=graph.area_graph, sight=sight_map(city, graph, perception),
     )
+    tmap.routes = _ROUTES.setdefault(city, {})  # routes depend on the city alone: shared by its episodes
+    return tmap
 
 
 class SharedTeam:

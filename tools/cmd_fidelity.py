@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from agent.atomic import atomic_write
+from agent.client import TEAM_MODES
 from sim_lite.world_profile import KERNEL_PROFILES
 from tools import fidelity as fd
 from tools.cli import UsageError, load_qtable
@@ -58,6 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="without --rcrs-home: the kernel runs of an earlier run's --json output")
     p.add_argument("--run-dir", type=Path, help="with --rcrs-home: kernel run folders (default: a temp folder)")
     p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
+    p.add_argument("--team", choices=TEAM_MODES, default="shared",
+                   help="the kernel's team: 'shared' (default) plays one belief and one blackboard for all brigades, "
+                        "the team sim_lite models; 'radio' gives each brigade its own model and the radio")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
     p.add_argument("--fixed-buildings", action="store_true",
@@ -112,7 +116,8 @@ def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, p
             try:
                 with kernel.launch(args.rcrs_home, str(map_dir), scenario=scenario, profile=args.profile,
                                    timesteps=args.steps, run_dir=run_dir, netns=args.netns, seed=seed) as handle:
-                    summary = client.run_brigades_sync("127.0.0.1", handle.port, "all", player(seed))
+                    summary = client.run_brigades_sync("127.0.0.1", handle.port, "all", player(seed),
+                                                       team_mode=args.team)
                     ok = summary.connected > 0 and summary.exit_code == 0
                     result = handle.wait(timeout=1800.0) if ok else None
             except kernel.KernelError as exc:
@@ -129,7 +134,8 @@ def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, p
 def _table(report: dict) -> str:
     lines = [f"fidelity: {report['map']} / {report['scenario']}, profile {report['profile']}, "
              f"{report['player']}; sim_lite seeds 0-{len(report['sim']['final']['sqrt_b']) - 1} "
-             f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'}",
+             f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'} "
+             f"({report.get('kernel_team', 'radio')} team)",
              "sim_lite range is its 10-90 % quantiles; kernel values marked * lie outside it", ""]
     head = "| step | " + " | ".join(fd.METRICS) + " |"
     lines += [head, "|---|" + "---|" * len(fd.METRICS)]
@@ -194,7 +200,7 @@ def run(args: argparse.Namespace) -> int:
 
     meta = {"map": map_dir.name, "scenario": args.scenario.name if args.scenario else "the launcher's default",
             "profile": args.profile, "player": f"qtable {args.qtable.name}" if args.qtable else args.strategy,
-            "perception": args.perception, "steps": args.steps,
+            "perception": args.perception, "steps": args.steps, "kernel_team": args.team,
             "buildings": "the GML's" if args.fixed_buildings else "drawn per seed as the kernel's GIS does"}
     report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds)
     text = json.dumps(report, sort_keys=True)
