@@ -125,5 +125,16 @@ class SightMap:
     def sees(self, area: int) -> np.ndarray:
         return self.area_sees[self.area_ptr[area]:self.area_ptr[area + 1]]
 
+    def sees_any(self, areas: Sequence[int]) -> np.ndarray:
+        """The buildings seen from any of `areas` (with repeats), in one gather."""
+        idx = np.asarray(areas, dtype=np.int64)
+        start, stop = self.area_ptr[idx], self.area_ptr[idx + 1]
+        lengths = stop - start
+        total = int(lengths.sum())
+        if total == 0:
+            return np.zeros(0, dtype=np.int64)
+        offsets = np.repeat(start - np.cumsum(lengths) + lengths, lengths)
+        return self.area_sees[offsets + np.arange(total)]
+
     def seen_from(self, building: int) -> np.ndarray:
         return self.building_seen_from[self.building_ptr[building]:self.building_ptr[building + 1]]

@@ -161,13 +161,20 @@ class TeamBoard:
 
     def __init__(self) -> None:
         self.status: dict[int, Status] = {}
+        self._mates: tuple[tuple[int, int], list[tuple[int, Status]]] | None = None  # one decision asks often
 
     def post(self, brigade: int, status: Status) -> None:
         self.status[int(brigade)] = status
+        self._mates = None
 
     def mates(self, me: int, time: int) -> list[tuple[int, Status]]:
-        return [(b, s) for b, s in sorted(self.status.items())
-                if b != me and s.time >= time - STATUS_MAX_AGE]
+        """The other brigades' recent statuses by id (read-only: the list is shared until the next post)."""
+        key = (int(me), int(time))
+        if self._mates is not None and self._mates[0] == key:
+            return self._mates[1]
+        out = [(b, s) for b, s in sorted(self.status.items()) if b != me and s.time >= time - STATUS_MAX_AGE]
+        self._mates = (key, out)
+        return out
 
 
 @dataclass
@@ -247,6 +254,7 @@ class TacticalMap:
         self.hopeless: set[int] = set()  # building indices without any vantage left
         # Patrol lookouts: road areas that see at least one inflammable building; flat (row, building) pairs.
         inflammable = static.inflammable
+        self.not_inflammable = ~inflammable
         cand, rows, cols = [], [], []
         for k in range(n):
             if self.is_building_area[k]:
@@ -755,10 +763,13 @@ def _coverage_weights(s: Situation) -> np.ndarray:
 
 def _mask_mates_view(s: Situation, weight: np.ndarray) -> None:
     tm = s.map
-    for _, st in s.board.mates(s.me.id, s.time):
-        for area in (st.goal, tm.area_index(st.area)):
-            if area is not None:
-                weight[tm.sight.sees(area)] = 0.0
+    areas = [a for _, st in s.board.mates(s.me.id, s.time) for a in (st.goal, tm.area_index(st.area))
+             if a is not None]
+    if len(areas) > 8:  # a big team: one gather
+        weight[tm.sight.sees_any(areas)] = 0.0
+        return
+    for a in areas:
+        weight[tm.sight.sees(a)] = 0.0
 
 
 def _stale_weights(s: Situation) -> np.ndarray:
@@ -766,16 +777,21 @@ def _stale_weights(s: Situation) -> np.ndarray:
     or in view of a mate's position or patrol goal."""
     tm = s.map
     seen = s.last_seen
-    age = np.where(seen < 0, STALE_CAP + REVISIT_STEPS, s.time - seen).astype(np.float64)
+    age = (s.time - seen).astype(np.float64)
+    age[seen < 0] = STALE_CAP + REVISIT_STEPS
     # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
     # the near streets that re-age every few steps.
-    weight = np.clip(age - REVISIT_STEPS, 0.0, float(STALE_CAP)) ** 2
-    burning = np.flatnonzero(on_fire(s.view.fieryness))
+    age -= REVISIT_STEPS
+    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
+    weight *= weight
+    fier = s.view.fieryness
+    burning = np.flatnonzero(on_fire(fier))
     if burning.size:  # fires spread to their neighbours: look there first
         st = tm.static
         near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
         weight[near] *= NEAR_FIRE_WEIGHT
-    weight[~tm.static.inflammable | (s.view.fieryness == BURNT_OUT)] = 0.0
+    weight[tm.not_inflammable] = 0.0
+    weight[fier == BURNT_OUT] = 0.0
     _mask_mates_view(s, weight)
     return weight
 

@@ -50,9 +50,10 @@ def refill_places(refuges: Iterable[tuple[int, int | None]], hydrants: Iterable[
                   lower_mates_at: Iterable[int | None]) -> list[int]:
     """Area ids where the tank fills now: refuges (id, believed fieryness) that can refill, then the hydrants
     not taken by a lower-id mate (`lower_mates_at`: the areas those mates stand in)."""
-    taken = set(lower_mates_at)
     out = [int(r) for r, f in refuges if f not in REFUGE_NO_REFILL_FIERYNESS]
-    out.extend(int(h) for h in hydrants if h not in taken)
+    hydrants = list(map(int, hydrants))
+    taken = set(lower_mates_at).intersection(hydrants)
+    out.extend([h for h in hydrants if h not in taken] if taken else hydrants)
     return out
 
 

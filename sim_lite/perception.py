@@ -156,6 +156,12 @@ class Edges:
     def __len__(self) -> int:
         return int(self.x1.shape[0])
 
+    def __post_init__(self) -> None:
+        # Each edge's direction and length, once (every cast tests dozens of rays against them).
+        object.__setattr__(self, "dx", self.x2 - self.x1)
+        object.__setattr__(self, "dy", self.y2 - self.y1)
+        object.__setattr__(self, "length", np.hypot(self.dx, self.dy))
+
 
 def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, idx: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -163,13 +169,13 @@ def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, i
 
     t is the fraction of the segment at which it meets the edge; hit holds where 0 < t ≤ 1 and the crossing
     lies on the edge (its ends included), the kernel's test."""
-    ex = e.x2[idx] - e.x1[idx]
-    ey = e.y2[idx] - e.y1[idx]
+    ex = e.dx[idx]
+    ey = e.dy[idx]
     cx = e.x1[idx] - px
     cy = e.y1[idx] - py
     dxs, dys = dx[:, None], dy[:, None]
     d = dxs * ey - dys * ex
-    scale = np.hypot(dxs, dys) * np.hypot(ex, ey)
+    scale = np.hypot(dx, dy)[:, None] * e.length[idx]
     ok = np.abs(d) > _PARALLEL * np.maximum(scale, 1e-300)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (cx * ey - cy * ex) / d

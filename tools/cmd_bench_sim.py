@@ -4,8 +4,9 @@ Cases (best of ``--repeat`` runs each):
 
 - test map and Sakae, free burn: the fire model's step alone, and the whole env step (0 brigades);
 - test map, two brigades (fires at 953 and 940, the `adf` strategy): the whole episode, split into the fire
-  model's step, the decision module's ``choose`` and the rest of the env (tactics, water, civilians,
-  ignition, score, view), with the omniscient view and with line-of-sight perception, interleaved;
+  model's step, the team's tactics (`agent.tactics` through `sim_lite.team`, without the decision module),
+  the decision module's ``choose`` and the rest of the env (command execution, civilians, ignition, score,
+  perception, view), with the omniscient view and with line-of-sight perception, interleaved;
 - Sakae fire-era scenario (7 fires, 48 brigades, 300 civilians, `adf`): the same split.
 
 Targets (issue 4): a 300-step Sakae free burn from one ignition (187376) ≤ 0.4 s with the precomputation
@@ -94,15 +95,27 @@ def _episode(env, strategy_name: str, steps: int, repeat: int) -> dict[str, floa
             env.sight.forget_positions()  # no credit for positions the warm-up run already saw from
         fire_step = _Timed(env.fire.step)
         env.fire.step = fire_step
+        teams: list[_Timed] = []
+        make_team = env.team
+
+        def timed_team(strategy, make_team=make_team, teams=teams):  # noqa: ANN001, ANN202 - the env's own
+            team = make_team(strategy)
+            team.commands = _Timed(team.commands)
+            teams.append(team.commands)
+            return team
+
+        env.team = timed_team
         t, cpu = time.perf_counter(), time.process_time()
         res = run_episode(env, strategy, seed=r)
         total = time.perf_counter() - t
         cpu = time.process_time() - cpu  # this process's CPU time: steadier than wall time on a loaded machine
-        del env.fire.step  # back to the class method
+        del env.fire.step, env.team  # back to the class methods
+        team_s = sum(c.seconds for c in teams)
         if res.steps != steps:
             raise RuntimeError(f"episode ran {res.steps} steps, expected {steps}")
         parts = {"total_s": total, "cpu_s": cpu, "fire_s": fire_step.seconds, "decision_s": choose.seconds,
-                 "env_s": total - fire_step.seconds - choose.seconds, "choose_calls": choose.calls,
+                 "tactics_s": team_s - choose.seconds, "env_s": total - fire_step.seconds - team_s,
+                 "choose_calls": choose.calls,
                  "extinguish_accepted": res.extinguish_accepted}
         if r and (best is None or total < best["total_s"]):
             best = parts
@@ -235,7 +248,7 @@ def run(args: argparse.Namespace) -> int:
         print(title)
         row("whole episode", e["total_s"])
         print(f"    {'CPU time of this process':<42} {e['cpu_s']:8.4f} s")
-        for part in ("fire", "env", "decision"):
+        for part in ("fire", "env", "tactics", "decision"):
             share = e[f"{part}_s"] / e["total_s"]
             print(f"    {part + ' part':<42} {e[part + '_s']:8.4f} s  ({share:5.1%})")
     t = out["targets"]
