@@ -15,11 +15,15 @@ PROTOCOL.md §5.1–5.3):
 - **Movement** (traffic simulator): the path is a list of area ids. The brigade's current area may come first
   (skipped); every next area must share a passable edge with the one before (the previous area's neighbours,
   `RoadGraph.neighbours`); an id that is not an area or a break in the chain rejects the whole move, and so
-  does a destination point with an empty path. The brigade then walks from where it stands straight to the
-  next area's centre and on centre to centre (to the destination point instead of the last centre when one
-  is given), about 0.7 m/s (Gaussian, sd 0.1 m/s) for 60 s of simulated time per step, so
-  `MOVE_MM_PER_STEP` = 42 m per step on a free path (no blockades in sim_lite). It may stop between two
-  areas; its area is then the one whose centre is nearer. A brigade that extinguishes does not move.
+  does a destination point with an empty path. The brigade then walks from where it stands in straight lines
+  through the door into each next area (the midpoint of the outline edge the two share,
+  `RoadGraph.waypoints`) to the last area's centre, or to the destination point when one is given: a walk
+  through the shared edges, as the traffic simulator's agents walk, not a zig-zag through every small road
+  area's centre (on the test map a brigade walking from 913 covers 36 m towards building 254 in one step
+  on the kernel and 33 m through the centres). Speed about 0.7 m/s (Gaussian, sd 0.1 m/s) for 60 s of
+  simulated time per step, so `MOVE_MM_PER_STEP` = 42 m per step on a free path (no blockades in
+  sim_lite). It may stop anywhere on the way; its area is the one it has entered last. A brigade that
+  extinguishes does not move.
 """
 
 from __future__ import annotations
@@ -161,21 +165,16 @@ class Brigades:
             if node not in g.neighbours[prev]:
                 return self._reject(b, f"{area} does not neighbour {int(g.node_ids[prev])}")
             nodes.append(node)
-        xy = g._xy_list
-        waypoints = [(node, *xy[node]) for node in nodes]
+        end = None
         if destination[0] != -1 or destination[1] != -1:
             if not path:
                 return self._reject(b, "a destination point with an empty path")
-            last = nodes[-1] if nodes else here
-            if waypoints:
-                waypoints[-1] = (last, float(destination[0]), float(destination[1]))
-            else:
-                waypoints = [(last, float(destination[0]), float(destination[1]))]
-        elif not nodes:
-            if not path:
-                return True  # nothing to walk
-            waypoints = [(here, *xy[here])]  # the own area alone: walk to its centre
-        x, y, node = walk_waypoints(float(self.xy[b, 0]), float(self.xy[b, 1]), here, waypoints, self.speed[b], xy)
+            end = (float(destination[0]), float(destination[1]))
+        elif not path:
+            return True  # nothing to walk
+        # The own area alone and no point: to its centre.
+        waypoints = g.waypoints(here, nodes, end)
+        x, y, node = walk_waypoints(float(self.xy[b, 0]), float(self.xy[b, 1]), here, waypoints, self.speed[b])
         self.xy[b, 0], self.xy[b, 1] = x, y
         self.node[b] = node
         return True

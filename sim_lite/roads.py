@@ -3,7 +3,8 @@
 Nodes are areas: building i is node i, road j is node N + j. `neighbours[k]` are the areas node k shares a
 passable edge with, as `City.area_neighbours` lists them (the traffic simulator checks the *previous*
 area's edges, PROTOCOL.md §5.3, so the relation is directed as the map gives it; shipped maps are
-symmetric). Moves are walked centre to centre, straight lines between the areas' centres.
+symmetric). A walk crosses from one area into the next through their *door*, the midpoint of the outline
+edge they share (`doors`, `waypoints`), and ends at the last area's centre.
 
 sim_lite chooses no path of its own: `area_graph` is the tactics' `agent.world.AreaGraph` over the same
 nodes in the same order (node k = area index k), built once per graph; anything in sim_lite that needs a
@@ -15,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import weakref
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -56,6 +58,7 @@ class RoadGraph:
         self._rows = rows
         self._xy_list: list[list[float]] = self.node_xy.tolist()
         self._area_graph: AreaGraph | None = None
+        self.doors = _doors(city, rows, self._xy_list)
 
     @property
     def n_nodes(self) -> int:
@@ -71,6 +74,19 @@ class RoadGraph:
             self._area_graph = AreaGraph(self.node_ids.tolist(), self.node_xy,
                                          [[int(self.node_ids[v]) for v in row] for row in self._rows])
         return self._area_graph
+
+    def waypoints(self, here: int, nodes: Sequence[int], end: tuple[float, float] | None = None
+                  ) -> list[tuple[int, float, float]]:
+        """The points a walk from area `here` through `nodes` heads for, with the area it is in on the way to
+        each: the door into every next area, then the last area's centre (or `end`, a point in it)."""
+        doors = self.doors
+        out: list[tuple[int, float, float]] = []
+        prev = here
+        for node in nodes:
+            out.append((prev, *doors[(prev, node)]))
+            prev = node
+        out.append((prev, *(self._xy_list[prev] if end is None else end)))
+        return out
 
     def components(self) -> int:
         """Number of connected components, links taken both ways (1 for a well-formed city)."""
@@ -95,31 +111,50 @@ class RoadGraph:
         return count
 
 
-def nearer_area(x: float, y: float, leg_from: int, leg_to: int, xy: list[list[float]]) -> int:
-    """The area of a walker stopped at (x, y) on its way from area `leg_from`'s centre to `leg_to`: the one
-    whose centre is nearer (ties: the one it walks into)."""
-    fx, fy = xy[leg_from]
-    tx, ty = xy[leg_to]
-    return leg_to if math.hypot(x - tx, y - ty) <= math.hypot(x - fx, y - fy) else leg_from
+def _doors(city: City, rows: list[list[int]], xy: list[list[float]]) -> dict[tuple[int, int], tuple[float, float]]:
+    """For every pair of neighbouring nodes, the point a walker crosses from one into the other: the midpoint
+    of the longest outline edge they share (GML maps share their edges exactly), else, where the outlines
+    share none (generated cities link a building to the road side it faces), the midpoint of their centres."""
+    rings = list(city.building_apexes) + list(city.road_apexes)
+    shared: dict[tuple[tuple[int, int], tuple[int, int]], list[int]] = {}
+    for k, ring in enumerate(rings):
+        pts = [tuple(p) for p in np.asarray(ring, dtype=np.float64).round().astype(np.int64).tolist()]
+        for i, a in enumerate(pts):
+            b = pts[(i + 1) % len(pts)]
+            shared.setdefault((a, b) if a < b else (b, a), []).append(k)
+    best: dict[tuple[int, int], tuple[float, tuple[float, float]]] = {}
+    for (a, b), owners in shared.items():
+        if len(owners) < 2:
+            continue
+        length = math.hypot(a[0] - b[0], a[1] - b[1])
+        mid = ((a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0)
+        for u in owners:
+            for v in owners:
+                if u != v and length > best.get((u, v), (-1.0, mid))[0]:
+                    best[(u, v)] = (length, mid)
+    doors: dict[tuple[int, int], tuple[float, float]] = {}
+    for u, row in enumerate(rows):
+        for v in row:
+            hit = best.get((u, v))
+            doors[(u, v)] = hit[1] if hit else ((xy[u][0] + xy[v][0]) / 2.0, (xy[u][1] + xy[v][1]) / 2.0)
+    return doors
 
 
-def walk_waypoints(x: float, y: float, area: int, waypoints: list[tuple[int, float, float]], budget: float,
-                   xy: list[list[float]]) -> tuple[float, float, int]:
-    """Walk from (x, y) in `area` through `waypoints` (area, point) in straight lines for `budget` mm.
+def walk_waypoints(x: float, y: float, area: int, waypoints: list[tuple[int, float, float]], budget: float
+                   ) -> tuple[float, float, int]:
+    """Walk from (x, y) in `area` through `waypoints` (area walked in, point) in straight lines for `budget` mm.
 
-    Returns where the walk ends: (x, y, area). A walker that reaches a waypoint is in its area; one stopped
-    between two is in the area whose centre is nearer (`nearer_area`)."""
+    Returns where the walk ends: (x, y, area). Reaching a door means entering the next waypoint's area."""
     for node, tx, ty in waypoints:
+        area = node
         d = math.hypot(tx - x, ty - y)
         if budget >= d:
             budget -= d
-            x, y, area = tx, ty, node
+            x, y = tx, ty
             continue
         if d > 0.0:
             f = budget / d
             x, y = x + f * (tx - x), y + f * (ty - y)
-        if node != area:
-            area = nearer_area(x, y, area, node, xy)
         break
     return x, y, area
 
@@ -127,15 +162,13 @@ def walk_waypoints(x: float, y: float, area: int, waypoints: list[tuple[int, flo
 def follow_tree(graph: RoadGraph, nxt: list[int], x: float, y: float, area: int, budget: float
                 ) -> tuple[float, float, int]:
     """Walk up to `budget` mm along a shortest-path tree of `graph.area_graph` (`tree_to`'s next areas),
-    from (x, y) in `area`: straight to the next area's centre (as a brigade's move skips the area it stands
-    in), then centre to centre; at the tree's root, to its centre."""
-    xy = graph._xy_list
-    route: list[tuple[int, float, float]] = []
-    k = area if nxt[area] < 0 else nxt[area]
-    while k >= 0 and len(route) < 64:  # a step never walks 64 areas; the cap bounds the list
-        route.append((k, *xy[k]))
+    from (x, y) in `area`, as a brigade walks a path (`RoadGraph.waypoints`)."""
+    nodes: list[int] = []
+    k = nxt[area]
+    while k >= 0 and len(nodes) < 64:  # a step never walks 64 areas; the cap bounds the list
+        nodes.append(k)
         k = nxt[k]
-    return walk_waypoints(x, y, area, route, budget, xy)
+    return walk_waypoints(x, y, area, graph.waypoints(area, nodes), budget)
 
 
 _GRAPHS: weakref.WeakKeyDictionary[City, RoadGraph] = weakref.WeakKeyDictionary()

@@ -75,6 +75,7 @@ from typing import Any
 
 import numpy as np
 
+from agent import team as team_rules
 from agent.decision.policy import QPolicy
 from agent.decision.qtable import QTable
 from agent.decision.reward import reward_reading
@@ -523,6 +524,10 @@ class HeldStrategy:
         inner = getattr(self.inner, "observe", None)
         if inner is not None and not self._held(view):
             inner(view, me)
+
+    def rests(self, step: int) -> bool:
+        """Held brigades rest (no patrol, no refill) until the command of step `hold_until` (`agent.team.rests`)."""
+        return step < self.hold_until or team_rules.rests(self.inner, step)
 
     def refill_threshold(self, config: FireConfig) -> int | None:
         inner = getattr(self.inner, "refill_threshold", None)

@@ -229,6 +229,21 @@ def test_map(maps_dir):
     return load_map(maps_dir / "test")
 
 
+def test_walks_cross_each_shared_edge_at_its_door_as_on_the_kernel(test_map: City) -> None:
+    """On the test map every pair of neighbours shares an outline edge, and the walk crosses it at its midpoint.
+    Kernel seed 1 (fire-era, the shipped scenario) walked a brigade from road 913 to (107932, 105520) in area
+    257 in its first moving step, in range of building 254; through the areas' centres (913, 263, 270 zig-zag
+    down and up) it would end 1 m past 257's centre, 51 m from 254 and out of range."""
+    g = RoadGraph(test_map)
+    fallback = [(u, v) for (u, v), p in g.doors.items() if p == tuple((g.node_xy[u] + g.node_xy[v]) / 2)]
+    assert len(g.doors) == sum(len(n) for n in g.neighbours) and not fallback
+    b = make(test_map, [913])
+    assert b.move(0, (913, 263, 270, 257, 280))
+    assert b.area_id(0) == 257
+    assert math.dist(b.xy[0], (107932, 105520)) < 5000  # within 5 m of where the kernel's brigade stood
+    assert rules.in_range(b.xy[0], test_map.building_xy[test_map.building_index(254)], CFG)
+
+
 def test_the_path_module_walks_passable_edges_on_the_test_map(test_map: City) -> None:
     g = RoadGraph(test_map)
     assert g.components() == 1

@@ -178,3 +178,27 @@ def test_a_lesson_fire_scheduled_for_step_1_is_lit():
     env.step([None] * env.n_brigades)
     assert env.last_view.fieryness[other] > 0  # lit before step 1, burning after it
     assert m.city.scenario is before  # the env got the placement; the city was not changed
+
+
+def test_held_brigades_rest_until_hold_until_then_play():
+    """Before `hold_until` the brigades neither act nor learn: the tactics send rests (no patrol, no refill),
+    and from the held step on the strategy plays."""
+    from agent.decision.strategies import make_strategy
+
+    spec = training.lesson_spec(2)
+    m = training.build_lesson(spec, 0)[0]
+    hold = 8
+    lm = training.LessonMap(spec, m.index, m.city, replace(m.placement, hold_until=hold))
+    env = lm.env()
+    view, _ = env.reset(seed=0)
+    team = env.team(training.HeldStrategy(make_strategy("adf"), hold))
+    start = view.brigade_xy.copy()
+    kinds = []
+    for _ in range(hold + 3):
+        commands = team.commands(view, env.brigade_areas())
+        kinds.append({type(c).__name__ for c in commands if c is not None})
+        view, *_ = env.step(commands)
+        if view.time < hold:
+            assert (view.brigade_xy == start).all()
+    assert all(k <= {"Rest"} for k in kinds[:hold - 1])  # commands of steps 1 .. hold - 1
+    assert any(k - {"Rest"} for k in kinds[hold - 1:])  # then they move or fight

@@ -42,9 +42,10 @@ def test_pretrained_reevaluates_deterministically(pretrained):
 
 
 @pytest.mark.xfail(strict=True, reason="the shipped table's check was recorded when sim_lite played its own "
-                   "tactics (nearest refill place, no search); sim_lite now plays agent.tactics (issue 12), so the "
-                   "same table scores a little differently (heldout-3fires 1.3216 against the recorded 1.3204); "
-                   "retraining the shipped table is issue 12 item 5. Strict: once it is retrained this must pass.")
+                   "tactics (nearest refill place, no search) and walked through area centres; sim_lite now plays "
+                   "agent.tactics and walks through the shared edges (issue 12), so the same table scores "
+                   "differently (see the README, Table 1); retraining the shipped table is issue 12 item 5. "
+                   "Strict: once it is retrained this must pass.")
 def test_pretrained_reevaluates_to_the_numbers_recorded_when_it_was_made(pretrained):
     # A change here means sim_lite or the decision module no longer plays this table as it did (regenerate it:
     # `firebrigade train --seed <its seed> --check --out qtables/pretrained.npz`).
