@@ -203,6 +203,7 @@ class LineOfSight:
         hi_y = np.maximum(e.y1, e.y2)
         self._box = (lo_x, hi_x, lo_y, hi_y)
         self._grid: dict[tuple[int, int], np.ndarray] = {}
+        self._block: dict[tuple[int, int], np.ndarray] = {}
         if len(e):
             cx0, cx1 = np.floor(lo_x / r).astype(np.int64), np.floor(hi_x / r).astype(np.int64)
             cy0, cy1 = np.floor(lo_y / r).astype(np.int64), np.floor(hi_y / r).astype(np.int64)
@@ -222,10 +223,14 @@ class LineOfSight:
         """Edges whose bounding box meets the ±max_distance square around (x, y)."""
         r = self._cell
         i, j = int(np.floor(x / r)), int(np.floor(y / r))
-        parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1)) if c in self._grid]
-        if not parts:
-            return np.zeros(0, dtype=np.int64)
-        cand = np.unique(np.concatenate(parts))
+        cand = self._block.get((i, j))
+        if cand is None:  # the edges of the 3 × 3 cells around cell (i, j), once per cell
+            parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
+                     if c in self._grid]
+            cand = self._block[(i, j)] = (np.unique(np.concatenate(parts)) if parts
+                                          else np.zeros(0, dtype=np.int64))
+        if cand.size == 0:
+            return cand
         lo_x, hi_x, lo_y, hi_y = self._box
         keep = (hi_x[cand] >= x - r) & (lo_x[cand] <= x + r) & (hi_y[cand] >= y - r) & (lo_y[cand] <= y + r)
         return cand[keep]

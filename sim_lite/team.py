@@ -82,6 +82,10 @@ class SharedTeam:
         self.choosers = [team_rules.chooser(strategy, k) for k in range(len(self.ids))]
         self.threshold = team_rules.refill_threshold(strategy, config)
         self.last: list[tactics.Command | None] = [None] * len(self.ids)
+        static = tmap.static
+        self._refuge_ids = static.refuge_ids.tolist()
+        self._refuge_idx = np.array([static.index_of[int(r)] for r in self._refuge_ids], dtype=np.int64)
+        self._hydrants = static.hydrant_ids.tolist()
 
     def commands(self, view: FireView, areas: Sequence[int]) -> list[tactics.Command | None]:
         """One command per brigade (None: nothing sent, before `ignoreuntil`) for the step after `view`;
@@ -91,11 +95,9 @@ class SharedTeam:
         if step < IGNORE_UNTIL:
             self.last = [None] * n
             return list(self.last)
-        static = view.static
-        last_seen = view.last_seen if view.last_seen is not None else np.full(static.n_buildings, view.time)
-        refuge_idx = [static.index_of[int(r)] for r in static.refuge_ids]
-        refuges = list(zip(static.refuge_ids.tolist(), view.fieryness[refuge_idx].tolist(), strict=True))
-        hydrants = static.hydrant_ids.tolist()
+        last_seen = view.last_seen if view.last_seen is not None else np.full(view.static.n_buildings, view.time)
+        refuges = list(zip(self._refuge_ids, view.fieryness[self._refuge_idx].tolist(), strict=True))
+        hydrants = self._hydrants
         out: list[tactics.Command | None] = []
         for k, bid in enumerate(self.ids):
             xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
