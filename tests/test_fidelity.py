@@ -113,7 +113,10 @@ def test_live_kernel_runs_one_per_seed_and_a_lost_run_is_played_again(monkeypatc
     fake = _FakeKernel()
     outcomes = iter([1, 0, 0])  # the first run's brigades end badly (exit code 1), then all is well
 
+    teams = []
+
     def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
+        teams.append(kwargs.get("team_mode"))
         return SimpleNamespace(connected=4, exit_code=next(outcomes), reason="reset (send failed)")
 
     monkeypatch.setattr(kernel, "launch", fake)
@@ -131,6 +134,14 @@ def test_live_kernel_runs_one_per_seed_and_a_lost_run_is_played_again(monkeypatc
     recorded = fd.kernel_series(DATA / "test-fire-era-300.log.xz")
     assert out["kernel"]["seeds"] == [3, 4]
     assert out["kernel"]["final"]["sqrt_b"] == [recorded.at(30)["sqrt_b"]] * 2
+    # the kernel's team is sim_lite's by default: one shared belief and board ('radio' on request)
+    assert teams == ["shared"] * 3 and out["kernel_team"] == "shared"
+    outcomes = iter([0])
+    fake.calls.clear()
+    assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3", "--run-dir", str(tmp_path / "r"),
+                 "--team", "radio", "--json"]) == 0
+    assert teams[-1] == "radio" and json.loads(capsys.readouterr().out)["kernel_team"] == "radio"
 
 
 def test_sim_lite_draws_floors_and_codes_per_seed_as_the_kernels_gis(maps_dir) -> None:
