@@ -1,5 +1,6 @@
 """sim_lite's team plays the live agent's tactics: reproducible episodes, search under line of sight, and the
-same command from the same situation whether the map comes from the kernel's world model or from sim_lite."""
+same command from the same situation whether agent/brigade decides it on the kernel's world model or
+sim_lite's team adapter on its own view."""
 
 from __future__ import annotations
 
@@ -8,15 +9,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from agent import tactics
-from agent import team as team_rules
 from agent.decision.strategies import make_strategy
 from agent.fireview import on_fire
 from agent.world import NEVER_SEEN
 from sim_lite.env import FireEnv, read_map_config, run_episode
 from sim_lite.ignition import IgnitionParams
 from sim_lite.roads import road_graph
-from sim_lite.team import tactical_map
 
 
 @pytest.fixture(scope="module")
@@ -89,54 +87,59 @@ def test_a_brigade_searches_and_finds_a_fire_it_cannot_see_at_the_start(test_map
     assert res.extinguish_accepted > 0 and sum(shots[found[0]:]) == res.extinguish_accepted  # then fought it
 
 
-def test_the_same_situation_gives_the_same_command_from_the_live_map_and_the_sim_map(test_map, map_config,
-                                                                                     traces_dir) -> None:
-    """The tactical map sim_lite builds for the test map (its line of sight, lookouts, vantages, paths) and the
-    one the live agent builds from the kernel's KAConnectOK give the same command in the same situation, for
-    a brigade on every road, with and without water, with a fire in view or none (patrol)."""
-    from agent.brigade import tactical_map as live_tactical_map
+def test_the_same_situation_gives_the_same_command_through_agent_brigade_and_the_sim_adapter(
+        test_map, map_config, traces_dir) -> None:
+    """One situation, built twice: in the live agent's world model (the kernel's KAConnectOK of the test map,
+    then the brigade's and the buildings' state merged as KASense changes would, decided by
+    `agent.brigade.Brigade`) and in sim_lite (the team's view, decided by `sim_lite.team.SharedTeam`). The
+    command is the same for a brigade on every other road, with a full tank or nearly empty, with a fire in
+    view or none (a patrol over the third of the city unseen for ten steps)."""
+    from agent.brigade import Brigade
     from agent.world import WorldModel
     from protocol.messages import KAConnectOK, decode_message
     from protocol.trace import read_trace
+    from protocol.urn import EntityURN, PropertyURN
 
     trace = traces_dir / "testfire-firebrigade-1.jsonl.gz"
     ok = next(m for m in (decode_message(f.payload) for f in read_trace(trace).frames) if isinstance(m, KAConnectOK))
-    world = WorldModel.from_connect_ok(ok)
-    live = live_tactical_map(world)
-    sim = tactical_map(test_map, road_graph(test_map), map_config.perception, map_config.fire_config)
-    assert world.config.fire == map_config.fire_config
-    live_view = world.to_fireview([ok.agent_id])
-    sim_view = FireEnv(test_map, n_brigades=1, perception_config=map_config.perception).reset(seed=0)[0]
-    roads = [int(a) for a in sim.graph.ids if int(a) not in set(test_map.building_ids.tolist())]
+    env = FireEnv(test_map, n_brigades=1, perception_config=map_config.perception)
+    base, _ = env.reset(seed=0)
+    g = road_graph(test_map)
+    roads = [int(a) for a in test_map.road_ids][::2]
+    stale = set(sorted(test_map.building_ids.tolist())[::3])
     fires = [int(b) for b in test_map.building_ids[test_map.inflammable][::7]]
     rng = np.random.default_rng(0)
-    stale = sorted(test_map.building_ids.tolist())[::3]
-    compared = {"Move": 0, "Extinguish": 0, "Refill": 0, "Rest": 0}
+    kinds: dict[str, int] = {}
     for area in roads:
         for water, fire in ((15000, None), (15000, int(rng.choice(fires))), (600, int(rng.choice(fires)))):
-            commands = []
-            for tm, base in ((live, live_view), (sim, sim_view)):
-                ids = base.static.building_ids
-                fier = np.zeros(len(ids), dtype=np.int64)
-                temp = np.zeros(len(ids), dtype=np.float64)
-                seen = np.full(len(ids), 10, dtype=np.int64)
-                seen[[base.static.index_of[b] for b in stale]] = 2  # unseen for a while: worth a patrol's look
-                target = None
-                if fire is not None:
-                    target = base.static.index_of[fire]
-                    fier[target], temp[target], seen[target] = 2, 150.0, 12
-                xy = tuple(float(v) for v in tm.graph.xy[tm.graph.index[area]])
-                view = dataclasses.replace(base, time=12, fieryness=fier, temperature=temp, last_seen=seen,
-                                           brigade_xy=np.array([xy]), brigade_water=np.array([water]))
-                refuges = [(int(r), 0) for r in base.static.refuge_ids]
-                situation = tactics.Situation(
-                    map=tm, view=view, last_seen=seen, time=12, me=tactics.Me(ok.agent_id, area, xy, water),
-                    memory=tactics.Memory(), board=tactics.TeamBoard(),
-                    chooser=tactics.Chooser(lambda v, t=target: t), refill_threshold=team_rules.refill_threshold(
-                        make_strategy("adf"), view.config),
-                    refill_places=team_rules.refill_places(refuges, base.static.hydrant_ids.tolist(), []),
-                )
-                commands.append(tactics.decide(situation))
-            assert commands[0] == commands[1], (area, water, fire)
-            compared[type(commands[0]).__name__] += 1
-    assert compared["Move"] and compared["Extinguish"], compared  # both patrols/approaches and shots compared
+            x, y = (float(v) for v in g.node_xy[g.node(area)])
+            # live: the kernel's world, with what the team perceived at steps 2, 10 and 12 merged in
+            world = WorldModel.from_connect_ok(ok)
+            for t, which in ((2, stale - {fire}), (10, set(test_map.building_ids.tolist()) - stale - {fire})):
+                world.time = t
+                for b in which:
+                    world.merge_change(b, world.entity(b).urn, [(int(PropertyURN.FIERYNESS), True, 0),
+                                                                (int(PropertyURN.TEMPERATURE), True, 0)])
+            world.time = 12
+            if fire is not None:
+                world.merge_change(fire, world.entity(fire).urn, [(int(PropertyURN.FIERYNESS), True, 2),
+                                                                  (int(PropertyURN.TEMPERATURE), True, 150)])
+            world.merge_change(ok.agent_id, int(EntityURN.FIRE_BRIGADE), [
+                (int(PropertyURN.POSITION), True, area), (int(PropertyURN.X), True, int(x)),
+                (int(PropertyURN.Y), True, int(y)), (int(PropertyURN.WATER_QUANTITY), True, water)])
+            live = Brigade(ok.agent_id, world, make_strategy("adf"), team=[ok.agent_id]).decide(12)
+            # sim_lite: the same beliefs in the team's view, the brigade where the kernel has it
+            ids = base.static.building_ids
+            seen = np.array([2 if int(b) in stale else 10 for b in ids], dtype=np.int64)
+            fier = np.zeros(len(ids), dtype=np.int64)
+            temp = np.zeros(len(ids), dtype=np.float64)
+            if fire is not None:
+                i = base.static.index_of[fire]
+                fier[i], temp[i], seen[i] = 2, 150.0, 12
+            env.brigades.node[0], env.brigades.xy[0], env.brigades.water[0] = g.node(area), (x, y), water
+            view = dataclasses.replace(base, time=12, fieryness=fier, temperature=temp, last_seen=seen,
+                                       brigade_xy=env.brigades.xy.copy(), brigade_water=env.brigades.water.copy())
+            sim = env.team(make_strategy("adf")).commands(view, env.brigade_areas())[0]
+            assert live == sim, (area, water, fire)
+            kinds[type(sim).__name__] = kinds.get(type(sim).__name__, 0) + 1
+    assert {"Move", "Extinguish"} <= set(kinds), kinds  # patrols, approaches and shots were all compared
