@@ -91,8 +91,6 @@ NON_VANTAGE_PENALTY_MM = 40000.0
 KEEP_LOOKOUT_FROM = 4
 #: Steps a building may go unseen before a fight that would take the whole team leaves one brigade out.
 LOOKOUT_AFTER = 15
-#: Routes kept per map (`TacticalMap.route`); beyond this the cache starts again.
-ROUTE_CACHE_SIZE = 20000
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
 
@@ -229,6 +227,9 @@ class TacticalMap:
     `MapStatic` ones. `area_building[k]` is the building index of area k, or -1 for roads and hydrants.
     """
 
+    #: Routes and bounded searches kept per map (`route`, `reach`); beyond this the cache starts again.
+    ROUTE_CACHE_SIZE = 20000
+
     def __init__(self, static, graph, sight: SightMap, refuge_ids: Sequence[int], hydrant_ids: Sequence[int],
                  fire: FireConfig) -> None:
         self.static = static
@@ -287,7 +288,7 @@ class TacticalMap:
         hit = self.routes.get(key)
         if hit is not None:
             return hit  # type: ignore[return-value]
-        if len(self.routes) > ROUTE_CACHE_SIZE:
+        if len(self.routes) > self.ROUTE_CACHE_SIZE:
             self.routes.clear()
         dist = {start: 0.0}
         prev: dict[int, int] = {}
@@ -313,7 +314,7 @@ class TacticalMap:
         if key in self.routes:
             hit = self.routes[key]
             return None if hit is None else list(hit)
-        if len(self.routes) > ROUTE_CACHE_SIZE:
+        if len(self.routes) > self.ROUTE_CACHE_SIZE:
             self.routes.clear()
         found = self._a_star(start, goal)
         self.routes[key] = found
