@@ -152,3 +152,43 @@ def test_sim_lite_draws_floors_and_codes_per_seed_as_the_kernels_gis(maps_dir) -
     assert np.array_equal(a.floors, a2.floors) and np.array_equal(a.code, a2.code)  # reproducible
     assert not np.array_equal(a.floors, b.floors)
     assert set(a.floors.tolist()) | set(b.floors.tolist()) == {1, 2, 3}  # gis.cfg: floors 1-3
+
+
+def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+    from types import SimpleNamespace
+
+    from agent import client
+    from tools import kernel
+
+    fake = _FakeKernel()
+    monkeypatch.setattr(kernel, "launch", fake)
+    monkeypatch.setattr(client, "run_brigades_sync",
+                        lambda *a, **k: SimpleNamespace(connected=4, exit_code=0, reason="shutdown"))
+    home = tmp_path / "rcrs"
+    home.mkdir()
+    assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
+                 "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3-4", "--repeats", "2",
+                 "--run-dir", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [c["seed"] for c in fake.calls] == [3, 3, 4, 4]
+    assert [Path(c["run_dir"]).name for c in fake.calls] == ["seed3-repeat1", "seed3-repeat2", "seed4-repeat1",
+                                                             "seed4-repeat2"]
+    assert out["kernel"]["seeds"] == [3, 3, 4, 4] and out["final_inside"]["of"] == 4
+    spread = out["kernel"]["sqrt_b_spread"]
+    # every run replays the same recorded log: no spread within a seed nor between seeds
+    assert spread["within_seed_sd"] == 0.0 and spread["between_seed_sd"] == 0.0
+    assert spread["seeds"] == 2 and spread["runs"] == 4
+    assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--repeats", "2"]) == 2
+    assert "--repeats plays the kernel runs again: it needs --rcrs-home" in capsys.readouterr().err
+
+
+def test_the_mean_difference_weighs_each_kernel_seed_by_its_repeats_mean() -> None:
+    sim = [fd.Series.of([{m: 0.5 if m == "sqrt_b" else 0.0 for m in fd.METRICS}])]
+
+    def run(b: float) -> fd.Series:
+        return fd.Series.of([{m: b if m == "sqrt_b" else 0.0 for m in fd.METRICS}])
+
+    # seed 1 twice at 0.9 and 0.7 (mean 0.8), seed 2 once at 0.6: seeds weigh alike, runs do not
+    report = fd.report_json(sim, [run(0.9), run(0.7), run(0.6)], 1, {}, [1, 1, 2])
+    assert report["final_inside"]["mean_sqrt_b_difference"] == pytest.approx((0.8 + 0.6) / 2 - 0.5)
+    assert report["kernel"]["sqrt_b_spread"]["within_seed_sd"] == pytest.approx(np.std([0.9, 0.7], ddof=1))

@@ -57,6 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="kernel random.seed of the live runs (default 1-5)")
     p.add_argument("--kernel-results", type=Path, metavar="FILE",
                    help="without --rcrs-home: the kernel runs of an earlier run's --json output")
+    p.add_argument("--repeats", type=int, default=1, metavar="R",
+                   help="with --rcrs-home: play each kernel seed R times (default 1), to show the kernel's own "
+                        "noise (within-seed spread) beside the spread between seeds")
     p.add_argument("--run-dir", type=Path, help="with --rcrs-home: kernel run folders (default: a temp folder)")
     p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
     p.add_argument("--team", choices=TEAM_MODES, default="shared",
@@ -101,6 +104,11 @@ def _player(args: argparse.Namespace):
     return lambda seed: make_strategy(args.strategy, rng=np.random.default_rng(seed))
 
 
+def kernel_plan(seeds: list[int], repeats: int) -> list[tuple[int, int]]:
+    """(seed, repeat) of every kernel run: seed by seed, each `repeats` times."""
+    return [(seed, r) for seed in seeds for r in range(1, repeats + 1)]
+
+
 def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, player, say) -> list[fd.Series]:
     import tempfile
 
@@ -109,10 +117,12 @@ def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, p
 
     root = args.run_dir.resolve() if args.run_dir else Path(tempfile.mkdtemp(prefix="firebrigade-fidelity-"))
     out = []
-    for k, seed in enumerate(args.kernel_seeds, 1):
+    plan = kernel_plan(args.kernel_seeds, args.repeats)
+    for k, (seed, rep) in enumerate(plan, 1):
+        name = f"seed{seed}" + (f"-repeat{rep}" if args.repeats > 1 else "")
         for attempt in (1, 2):  # a run the brigades lost (a reset under load) is played once more
-            run_dir = root / (f"seed{seed}" if attempt == 1 else f"seed{seed}-try{attempt}")
-            say(f"kernel run {k}/{len(args.kernel_seeds)} (random.seed {seed}), logs in {run_dir} ...")
+            run_dir = root / (name if attempt == 1 else f"{name}-try{attempt}")
+            say(f"kernel run {k}/{len(plan)} (random.seed {seed}), logs in {run_dir} ...")
             try:
                 with kernel.launch(args.rcrs_home, str(map_dir), scenario=scenario, profile=args.profile,
                                    timesteps=args.steps, run_dir=run_dir, netns=args.netns, seed=seed) as handle:
@@ -152,12 +162,21 @@ def _table(report: dict) -> str:
     if fin:
         lines += ["", f"final √B and burnt-out both inside sim_lite's range in {fin['count']} of {fin['of']} kernel "
                       f"runs; mean final √B kernel − sim_lite = {fin['mean_sqrt_b_difference']:+.3f}"]
+        spread = report["kernel"].get("sqrt_b_spread") or {}
+        within, between = spread.get("within_seed_sd"), spread.get("between_seed_sd")
+        if within is not None:
+            lines.append(f"kernel final √B: SD {within:.3f} within a seed (repeats)"
+                         + (f", {between:.3f} between seeds" if between is not None else ""))
     return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.steps < 1:
         raise UsageError("--seeds and --steps must be at least 1")
+    if args.repeats < 1:
+        raise UsageError("--repeats must be at least 1")
+    if args.repeats > 1 and args.rcrs_home is None:
+        raise UsageError("--repeats plays the kernel runs again: it needs --rcrs-home")
     if args.rcrs_home is not None and args.kernel_results is not None:
         raise UsageError("give --rcrs-home (live kernel runs) or --kernel-results FILE, not both")
     rcrs_home = Path(args.rcrs_home).resolve() if args.rcrs_home else None
@@ -196,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
         if rcrs_home is not None:
             args.rcrs_home = rcrs_home
             kernel_runs = _live_runs(args, map_dir, scenario, player, say)
-            kernel_seeds = list(args.kernel_seeds)
+            kernel_seeds = [seed for seed, _ in kernel_plan(args.kernel_seeds, args.repeats)]
 
     meta = {"map": map_dir.name, "scenario": args.scenario.name if args.scenario else "the launcher's default",
             "profile": args.profile, "player": f"qtable {args.qtable.name}" if args.qtable else args.strategy,

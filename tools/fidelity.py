@@ -234,6 +234,8 @@ def final_values(series: Sequence[Series], steps: int) -> dict[str, list[float]]
 
 def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, meta: dict,
                 kernel_seeds: Sequence[int]) -> dict:
+    """`kernel_seeds[i]` is the seed of kernel run i; a seed listed again is a repeat of it, and the mean
+    difference then weighs each seed by its repeats' mean."""
     cps = tuple(c for c in CHECKPOINTS if c <= steps)
     saved = tuple(sorted({*cps, steps}))  # the runs keep the last step too, so a saved file gives the finals
     out = {**meta, **compare(sim, kernel, cps),
@@ -242,12 +244,20 @@ def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, met
            "kernel": {"seeds": list(kernel_seeds), "final": final_values(kernel, steps),
                       "runs": [k.checkpoints(saved) for k in kernel]}}
     if kernel:
+        from tools.evaluation import seed_means, seed_spread
+
+        by_seed: dict[int, list[float]] = {}
+        for seed, b in zip(kernel_seeds, out["kernel"]["final"]["sqrt_b"], strict=True):
+            by_seed.setdefault(int(seed), []).append(float(b))
+        # Repeats of a seed: the kernel's own timing noise beside the spread between seeds.
+        out["kernel"]["sqrt_b_spread"] = seed_spread(by_seed).to_json()
+        kernel_mean = float(np.mean(list(seed_means(by_seed).values())))
         fs, fk = out["sim"]["final"], out["kernel"]["final"]
         lo_b, hi_b = quantile_range(fs["sqrt_b"])
         lo_n, hi_n = quantile_range(fs["burnt_out"])
         both = [lo_b <= b <= hi_b and lo_n <= n <= hi_n for b, n in zip(fk["sqrt_b"], fk["burnt_out"], strict=True)]
         out["final_inside"] = {"both": both, "count": int(sum(both)), "of": len(both),
-                               "mean_sqrt_b_difference": float(np.mean(fk["sqrt_b"]) - np.mean(fs["sqrt_b"]))}
+                               "mean_sqrt_b_difference": kernel_mean - float(np.mean(fs["sqrt_b"]))}
     return out
 
 
