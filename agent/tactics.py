@@ -42,6 +42,7 @@ import heapq
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -161,13 +162,20 @@ class TeamBoard:
 
     def __init__(self) -> None:
         self.status: dict[int, Status] = {}
+        self._mates: tuple[tuple[int, int], list[tuple[int, Status]]] | None = None  # one decision asks often
 
     def post(self, brigade: int, status: Status) -> None:
         self.status[int(brigade)] = status
+        self._mates = None
 
     def mates(self, me: int, time: int) -> list[tuple[int, Status]]:
-        return [(b, s) for b, s in sorted(self.status.items())
-                if b != me and s.time >= time - STATUS_MAX_AGE]
+        """The other brigades' recent statuses by id (read-only: the list is shared until the next post)."""
+        key = (int(me), int(time))
+        if self._mates is not None and self._mates[0] == key:
+            return self._mates[1]
+        out = [(b, s) for b, s in sorted(self.status.items()) if b != me and s.time >= time - STATUS_MAX_AGE]
+        self._mates = (key, out)
+        return out
 
 
 @dataclass
@@ -222,6 +230,9 @@ class TacticalMap:
     `MapStatic` ones. `area_building[k]` is the building index of area k, or -1 for roads and hydrants.
     """
 
+    #: Routes and bounded searches kept per map (`route`, `reach`); beyond this the cache starts again.
+    ROUTE_CACHE_SIZE = 20000
+
     def __init__(self, static, graph, sight: SightMap, refuge_ids: Sequence[int], hydrant_ids: Sequence[int],
                  fire: FireConfig) -> None:
         self.static = static
@@ -247,6 +258,7 @@ class TacticalMap:
         self.hopeless: set[int] = set()  # building indices without any vantage left
         # Patrol lookouts: road areas that see at least one inflammable building; flat (row, building) pairs.
         inflammable = static.inflammable
+        self.not_inflammable = ~inflammable
         cand, rows, cols = [], [], []
         for k in range(n):
             if self.is_building_area[k]:
@@ -267,9 +279,20 @@ class TacticalMap:
         for v, incoming in enumerate(graph._incoming):
             for u, w in incoming:
                 self._out[u].append((v, w))
+        #: Routes found so far, (start, goal) -> area ids, and bounded searches, (start, -1 - limit) -> their
+        #: result: both depend on the map alone, and patrolling brigades ask for the same ones again and again.
+        #: Worlds that rebuild the map for the same city may share it.
+        self.routes: dict[tuple[int, int], Any] = {}
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
-        """Areas within path length `limit` of area index `start`: (distance, previous area) by index."""
+        """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
+        with the routes; callers only read them)."""
+        key = (start, -1 - int(limit))
+        hit = self.routes.get(key)
+        if hit is not None:
+            return hit  # type: ignore[return-value]
+        if len(self.routes) > self.ROUTE_CACHE_SIZE:
+            self.routes.clear()
         dist = {start: 0.0}
         prev: dict[int, int] = {}
         heap = [(0.0, start)]
@@ -284,11 +307,23 @@ class TacticalMap:
                     dist[v] = nd
                     prev[v] = u
                     heapq.heappush(heap, (nd, v))
+        self.routes[key] = (dist, prev)  # type: ignore[assignment]
         return dist, prev
 
     def route(self, start: int, goal: int) -> list[int] | None:
         """Shortest path (area ids) between two area indices, by A* with the straight line as the bound:
         a one-off query explores a corridor instead of the whole map."""
+        key = (start, goal)
+        if key in self.routes:
+            hit = self.routes[key]
+            return None if hit is None else list(hit)
+        if len(self.routes) > self.ROUTE_CACHE_SIZE:
+            self.routes.clear()
+        found = self._a_star(start, goal)
+        self.routes[key] = found
+        return None if found is None else list(found)
+
+    def _a_star(self, start: int, goal: int) -> list[int] | None:
         xy = self.graph.xy
         gx, gy = xy[goal]
 
@@ -755,10 +790,13 @@ def _coverage_weights(s: Situation) -> np.ndarray:
 
 def _mask_mates_view(s: Situation, weight: np.ndarray) -> None:
     tm = s.map
-    for _, st in s.board.mates(s.me.id, s.time):
-        for area in (st.goal, tm.area_index(st.area)):
-            if area is not None:
-                weight[tm.sight.sees(area)] = 0.0
+    areas = [a for _, st in s.board.mates(s.me.id, s.time) for a in (st.goal, tm.area_index(st.area))
+             if a is not None]
+    if len(areas) > 8:  # a big team: one gather
+        weight[tm.sight.sees_any(areas)] = 0.0
+        return
+    for a in areas:
+        weight[tm.sight.sees(a)] = 0.0
 
 
 def _stale_weights(s: Situation) -> np.ndarray:
@@ -766,16 +804,21 @@ def _stale_weights(s: Situation) -> np.ndarray:
     or in view of a mate's position or patrol goal."""
     tm = s.map
     seen = s.last_seen
-    age = np.where(seen < 0, STALE_CAP + REVISIT_STEPS, s.time - seen).astype(np.float64)
+    age = (s.time - seen).astype(np.float64)
+    age[seen < 0] = STALE_CAP + REVISIT_STEPS
     # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
     # the near streets that re-age every few steps.
-    weight = np.clip(age - REVISIT_STEPS, 0.0, float(STALE_CAP)) ** 2
-    burning = np.flatnonzero(on_fire(s.view.fieryness))
+    age -= REVISIT_STEPS
+    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
+    weight *= weight
+    fier = s.view.fieryness
+    burning = np.flatnonzero(on_fire(fier))
     if burning.size:  # fires spread to their neighbours: look there first
         st = tm.static
         near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
         weight[near] *= NEAR_FIRE_WEIGHT
-    weight[~tm.static.inflammable | (s.view.fieryness == BURNT_OUT)] = 0.0
+    weight[tm.not_inflammable] = 0.0
+    weight[fier == BURNT_OUT] = 0.0
     _mask_mates_view(s, weight)
     return weight
 

@@ -156,6 +156,12 @@ class Edges:
     def __len__(self) -> int:
         return int(self.x1.shape[0])
 
+    def __post_init__(self) -> None:
+        # Each edge's direction and length, once (every cast tests dozens of rays against them).
+        object.__setattr__(self, "dx", self.x2 - self.x1)
+        object.__setattr__(self, "dy", self.y2 - self.y1)
+        object.__setattr__(self, "length", np.hypot(self.dx, self.dy))
+
 
 def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, idx: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -163,13 +169,13 @@ def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, i
 
     t is the fraction of the segment at which it meets the edge; hit holds where 0 < t ≤ 1 and the crossing
     lies on the edge (its ends included), the kernel's test."""
-    ex = e.x2[idx] - e.x1[idx]
-    ey = e.y2[idx] - e.y1[idx]
+    ex = e.dx[idx]
+    ey = e.dy[idx]
     cx = e.x1[idx] - px
     cy = e.y1[idx] - py
     dxs, dys = dx[:, None], dy[:, None]
     d = dxs * ey - dys * ex
-    scale = np.hypot(dxs, dys) * np.hypot(ex, ey)
+    scale = np.hypot(dx, dy)[:, None] * e.length[idx]
     ok = np.abs(d) > _PARALLEL * np.maximum(scale, 1e-300)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (cx * ey - cy * ex) / d
@@ -197,6 +203,7 @@ class LineOfSight:
         hi_y = np.maximum(e.y1, e.y2)
         self._box = (lo_x, hi_x, lo_y, hi_y)
         self._grid: dict[tuple[int, int], np.ndarray] = {}
+        self._block: dict[tuple[int, int], np.ndarray] = {}
         if len(e):
             cx0, cx1 = np.floor(lo_x / r).astype(np.int64), np.floor(hi_x / r).astype(np.int64)
             cy0, cy1 = np.floor(lo_y / r).astype(np.int64), np.floor(hi_y / r).astype(np.int64)
@@ -216,10 +223,14 @@ class LineOfSight:
         """Edges whose bounding box meets the ±max_distance square around (x, y)."""
         r = self._cell
         i, j = int(np.floor(x / r)), int(np.floor(y / r))
-        parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1)) if c in self._grid]
-        if not parts:
-            return np.zeros(0, dtype=np.int64)
-        cand = np.unique(np.concatenate(parts))
+        cand = self._block.get((i, j))
+        if cand is None:  # the edges of the 3 × 3 cells around cell (i, j), once per cell
+            parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
+                     if c in self._grid]
+            cand = self._block[(i, j)] = (np.unique(np.concatenate(parts)) if parts
+                                          else np.zeros(0, dtype=np.int64))
+        if cand.size == 0:
+            return cand
         lo_x, hi_x, lo_y, hi_y = self._box
         keep = (hi_x[cand] >= x - r) & (lo_x[cand] <= x + r) & (hi_y[cand] >= y - r) & (lo_y[cand] <= y + r)
         return cand[keep]

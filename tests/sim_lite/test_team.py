@@ -1,0 +1,145 @@
+"""sim_lite's team plays the live agent's tactics: reproducible episodes, search under line of sight, and the
+same command from the same situation whether agent/brigade decides it on the kernel's world model or
+sim_lite's team adapter on its own view."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from agent.decision.strategies import make_strategy
+from agent.fireview import on_fire
+from agent.world import NEVER_SEEN
+from sim_lite.env import FireEnv, read_map_config, run_episode
+from sim_lite.ignition import IgnitionParams
+from sim_lite.roads import road_graph
+
+
+@pytest.fixture(scope="module")
+def test_map(maps_dir):
+    from sim_lite.gml import load_map
+
+    return load_map(maps_dir / "test")
+
+
+@pytest.fixture(scope="module")
+def map_config(maps_dir):
+    return read_map_config(maps_dir / "test")
+
+
+def with_fires(city, fires, brigades=None):
+    scen = city.scenario
+    return dataclasses.replace(city, scenario=dataclasses.replace(
+        scen, fires=tuple(fires), fire_brigades=tuple(brigades) if brigades else scen.fire_brigades))
+
+
+def test_the_same_seed_gives_the_same_episode_bit_for_bit(test_map, map_config) -> None:
+    """Random ignitions, line of sight, patrols and refills: every step's figures and every brigade's final
+    position and tank agree exactly between two runs, and between two envs."""
+    city = with_fires(test_map, (953, 940))
+
+    def play(env: FireEnv) -> tuple:
+        log: list = []
+        res = run_episode(env, make_strategy("adf"), seed=5, history=True,
+                          on_step=lambda v, i: log.append((v.brigade_xy.tobytes(), v.brigade_water.tobytes(),
+                                                           v.fieryness.tobytes(), v.last_seen.tobytes())))
+        assert env.brigades.rejected_moves == 0  # the tactics only send paths the kernel accepts
+        return res.history, log, res.legacy, res.water_used
+
+    def env() -> FireEnv:
+        return FireEnv(city, n_brigades=3, profile="fire-era", ignition=IgnitionParams(random_lambda=0.1),
+                       perception_config=map_config.perception, steps=120)
+
+    e = env()
+    first = play(e)
+    assert len(first[0]) == 120 and first[3] > 0
+    assert play(e) == first  # the same env, reset again
+    assert play(env()) == first  # a new env on the same city
+
+
+def test_a_brigade_searches_and_finds_a_fire_it_cannot_see_at_the_start(test_map, map_config) -> None:
+    from sim_lite.perception import line_of_sight
+
+    start = test_map.scenario.fire_brigades[0]
+    g = road_graph(test_map)
+    los = line_of_sight(test_map, map_config.perception)
+    seen = set(los.buildings_seen(*g.node_xy[g.node(start)]).tolist())
+    d = np.hypot(*(test_map.building_xy - g.node_xy[g.node(start)]).T)
+    hidden = [i for i in np.argsort(-d).tolist() if i not in seen and test_map.inflammable[i]]
+    fire = int(test_map.building_ids[hidden[0]])  # the farthest building out of sight
+    env = FireEnv(with_fires(test_map, (fire,), (start,)), n_brigades=1, ignition=IgnitionParams(),
+                  perception_config=map_config.perception, steps=100, early_termination=False)
+    i = test_map.building_index(fire)
+    found: list[int] = []
+    shots: list[int] = []
+
+    def on_step(view, info) -> None:
+        if on_fire(view.fieryness[i:i + 1])[0] and not found:
+            found.append(view.time)
+        shots.append(info["extinguish_accepted"])
+
+    view, _ = env.reset(seed=0)
+    assert view.last_seen[i] == NEVER_SEEN and not on_fire(view.fieryness[i:i + 1])[0]
+    res = run_episode(env, make_strategy("adf"), seed=0, on_step=on_step)
+    assert found and found[0] <= 30, found  # the patrol went to look
+    assert res.extinguish_accepted > 0 and sum(shots[found[0]:]) == res.extinguish_accepted  # then fought it
+
+
+def test_the_same_situation_gives_the_same_command_through_agent_brigade_and_the_sim_adapter(
+        test_map, map_config, traces_dir) -> None:
+    """One situation, built twice: in the live agent's world model (the kernel's KAConnectOK of the test map,
+    then the brigade's and the buildings' state merged as KASense changes would, decided by
+    `agent.brigade.Brigade`) and in sim_lite (the team's view, decided by `sim_lite.team.SharedTeam`). The
+    command is the same for a brigade on every other road, with a full tank or nearly empty, with a fire in
+    view or none (a patrol over the third of the city unseen for ten steps)."""
+    from agent.brigade import Brigade
+    from agent.world import WorldModel
+    from protocol.messages import KAConnectOK, decode_message
+    from protocol.trace import read_trace
+    from protocol.urn import EntityURN, PropertyURN
+
+    trace = traces_dir / "testfire-firebrigade-1.jsonl.gz"
+    ok = next(m for m in (decode_message(f.payload) for f in read_trace(trace).frames) if isinstance(m, KAConnectOK))
+    env = FireEnv(test_map, n_brigades=1, perception_config=map_config.perception)
+    base, _ = env.reset(seed=0)
+    g = road_graph(test_map)
+    roads = [int(a) for a in test_map.road_ids][::2]
+    stale = set(sorted(test_map.building_ids.tolist())[::3])
+    fires = [int(b) for b in test_map.building_ids[test_map.inflammable][::7]]
+    rng = np.random.default_rng(0)
+    kinds: dict[str, int] = {}
+    for area in roads:
+        for water, fire in ((15000, None), (15000, int(rng.choice(fires))), (600, int(rng.choice(fires)))):
+            x, y = (float(v) for v in g.node_xy[g.node(area)])
+            # live: the kernel's world, with what the team perceived at steps 2, 10 and 12 merged in
+            world = WorldModel.from_connect_ok(ok)
+            for t, which in ((2, stale - {fire}), (10, set(test_map.building_ids.tolist()) - stale - {fire})):
+                world.time = t
+                for b in which:
+                    world.merge_change(b, world.entity(b).urn, [(int(PropertyURN.FIERYNESS), True, 0),
+                                                                (int(PropertyURN.TEMPERATURE), True, 0)])
+            world.time = 12
+            if fire is not None:
+                world.merge_change(fire, world.entity(fire).urn, [(int(PropertyURN.FIERYNESS), True, 2),
+                                                                  (int(PropertyURN.TEMPERATURE), True, 150)])
+            world.merge_change(ok.agent_id, int(EntityURN.FIRE_BRIGADE), [
+                (int(PropertyURN.POSITION), True, area), (int(PropertyURN.X), True, int(x)),
+                (int(PropertyURN.Y), True, int(y)), (int(PropertyURN.WATER_QUANTITY), True, water)])
+            live = Brigade(ok.agent_id, world, make_strategy("adf"), team=[ok.agent_id]).decide(12)
+            # sim_lite: the same beliefs in the team's view, the brigade where the kernel has it
+            ids = base.static.building_ids
+            seen = np.array([2 if int(b) in stale else 10 for b in ids], dtype=np.int64)
+            fier = np.zeros(len(ids), dtype=np.int64)
+            temp = np.zeros(len(ids), dtype=np.float64)
+            if fire is not None:
+                i = base.static.index_of[fire]
+                fier[i], temp[i], seen[i] = 2, 150.0, 12
+            env.brigades.node[0], env.brigades.xy[0], env.brigades.water[0] = g.node(area), (x, y), water
+            view = dataclasses.replace(base, time=12, fieryness=fier, temperature=temp, last_seen=seen,
+                                       brigade_xy=env.brigades.xy.copy(), brigade_water=env.brigades.water.copy())
+            sim = env.team(make_strategy("adf")).commands(view, env.brigade_areas())[0]
+            assert live == sim, (area, water, fire)
+            kinds[type(sim).__name__] = kinds.get(type(sim).__name__, 0) + 1
+    assert {"Move", "Extinguish"} <= set(kinds), kinds  # patrols, approaches and shots were all compared
