@@ -426,25 +426,7 @@ class TacticalMap:
         d = np.hypot(*(g.xy - self.static.building_xy[b]).T)
         start = {int(k): NON_VANTAGE_PENALTY_MM for k in np.flatnonzero(~self.is_building_area & (d <= reach))}
         start.update({int(k): 0.0 for k in self.vantage(b)})
-        n = len(g)
-        dist = [math.inf] * n
-        nxt = [-1] * n
-        heap = []
-        for k, c in start.items():
-            dist[k] = c
-            heap.append((c, k))
-        heapq.heapify(heap)
-        incoming = g._incoming
-        while heap:
-            du, v = heapq.heappop(heap)
-            if du > dist[v]:
-                continue
-            for u, w in incoming[v]:
-                nd = du + w
-                if nd < dist[u]:
-                    dist[u] = nd
-                    nxt[u] = v
-                    heapq.heappush(heap, (nd, u))
+        dist, nxt = g.tree_from_costs(start)
         self._approach[b] = (dist, nxt)
         return dist, nxt
 

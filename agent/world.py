@@ -212,13 +212,24 @@ class AreaGraph:
         if hit is not None:
             self._trees.move_to_end(key)
             return hit
+        result = self.tree_from_costs({t: 0.0 for t in key})
+        if not cache:
+            return result
+        self._trees[key] = result
+        if len(self._trees) > self.CACHE_SIZE:
+            self._trees.popitem(last=False)
+        return result
+
+    def tree_from_costs(self, start_costs: dict[int, float]) -> tuple[list[float], list[int]]:
+        """`tree_to` with a cost already paid at each target (area index -> cost), uncached: for every area the
+        cheapest (cost + path length) to any target, and the next area index on the way there."""
         n = len(self._ids_list)
         dist = [math.inf] * n
         nxt = [-1] * n
         heap: list[tuple[float, int]] = []
-        for t in key:
-            dist[t] = 0.0
-            heap.append((0.0, t))
+        for t, c in start_costs.items():
+            dist[t] = c
+            heap.append((c, t))
         heapq.heapify(heap)
         incoming = self._incoming
         while heap:
@@ -231,13 +242,7 @@ class AreaGraph:
                     dist[u] = nd
                     nxt[u] = v
                     heapq.heappush(heap, (nd, u))
-        result = (dist, nxt)
-        if not cache:
-            return result
-        self._trees[key] = result
-        if len(self._trees) > self.CACHE_SIZE:
-            self._trees.popitem(last=False)
-        return result
+        return dist, nxt
 
     def _walk(self, nxt: list[int], start: int) -> list[int]:
         out = [self._ids_list[start]]
