@@ -21,7 +21,6 @@ results). Everything is reproducible from (family, split, case index).
 
 from __future__ import annotations
 
-import weakref
 import zlib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -33,7 +32,7 @@ from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
 from sim_lite.env import PROFILES as ENV_PROFILES
 from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
-from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
+from sim_lite.fire import cached_fire_model
 from sim_lite.ignition import IgnitionParams
 from sim_lite.procgen import CityOptions, generate_city
 
@@ -201,15 +200,6 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
     return out
 
 
-_PRECOMPUTED: weakref.WeakKeyDictionary[City, FirePrecomputed] = weakref.WeakKeyDictionary()
-
-
-def _fire_model(city: City, params: Any, rng: np.random.Generator) -> FireModel:
-    params = params or FireParams()
-    pre = _PRECOMPUTED.get(city)
-    if pre is None:
-        pre = _PRECOMPUTED[city] = precompute(city, params)
-    return FireModel(city, params, rng=rng, precomputed=pre)
 
 
 def case_env(case: ContestedCase) -> FireEnv:
@@ -222,7 +212,7 @@ def case_env(case: ContestedCase) -> FireEnv:
     return FireEnv(city, scenario=scenario, n_brigades=len(case.brigade_roads), profile=case.profile,
                    fire_config=case.fire_config, perception=case.perception,
                    steps=case.steps, ignition=IgnitionParams(random_lambda=case.random_lambda),
-                   ignite_at=case.ignite_at, early_termination=False, fire_factory=_fire_model)
+                   ignite_at=case.ignite_at, early_termination=False, fire_factory=cached_fire_model)
 
 
 def run_case(case: ContestedCase, strategy: Any, env: FireEnv | None = None) -> EpisodeResult:

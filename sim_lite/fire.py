@@ -58,6 +58,7 @@ import dataclasses
 import hashlib
 import logging
 import time
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -694,3 +695,16 @@ def _segments(sorted_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
     return starts, sorted_keys[starts]
+
+
+_PRECOMPUTED: weakref.WeakKeyDictionary[City, FirePrecomputed] = weakref.WeakKeyDictionary()
+
+
+def cached_fire_model(city: City, params: FireParams | None, rng: np.random.Generator) -> FireModel:
+    """A `FireEnv` fire factory that keeps each city's precomputation in memory while the city lives: an
+    episode's reset then costs no geometry work (training lessons and benchmark cases reuse their cities)."""
+    params = params or FireParams()
+    pre = _PRECOMPUTED.get(city)
+    if pre is None:
+        pre = _PRECOMPUTED[city] = precompute(city, params)
+    return FireModel(city, params, rng=rng, precomputed=pre)

@@ -68,7 +68,6 @@ import csv
 import io
 import logging
 import time
-import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -83,7 +82,7 @@ from agent.decision.sarsa import ALPHA, EPSILON_DECAY, GAMMA, Sarsa
 from agent.fireview import FireConfig
 from sim_lite.city import BUILDING, City
 from sim_lite.env import EpisodeResult, FireEnv, run_episode
-from sim_lite.fire import FireModel, FireParams, FirePrecomputed, precompute
+from sim_lite.fire import cached_fire_model
 from sim_lite.ignition import IgnitionParams
 from sim_lite.procgen import CityOptions, generate_city
 
@@ -260,16 +259,6 @@ def parse_lessons(text: str) -> list[int]:
     return sorted(out)
 
 
-_PRECOMPUTED: weakref.WeakKeyDictionary[City, FirePrecomputed] = weakref.WeakKeyDictionary()
-
-
-def _fire_model(city: City, params: Any, rng: np.random.Generator) -> FireModel:
-    """Fire model of a city, its precomputation kept in memory: an episode's reset costs no geometry work."""
-    params = params or FireParams()
-    pre = _PRECOMPUTED.get(city)
-    if pre is None:
-        pre = _PRECOMPUTED[city] = precompute(city, params)
-    return FireModel(city, params, rng=rng, precomputed=pre)
 
 
 @dataclass(frozen=True)
@@ -314,7 +303,7 @@ def make_env(city: City, *, world: TrainingWorld | None = None, **kwargs: Any) -
     world); explicit `profile`, `perception` or `ignition` keywords win."""
     for key, value in (world or TRAINING_WORLD).env_kwargs().items():
         kwargs.setdefault(key, value)
-    return FireEnv(city, fire_config=kwargs.pop("fire_config", None), fire_factory=_fire_model, **kwargs)
+    return FireEnv(city, fire_config=kwargs.pop("fire_config", None), fire_factory=cached_fire_model, **kwargs)
 
 
 @dataclass(frozen=True)
