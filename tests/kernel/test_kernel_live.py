@@ -7,6 +7,7 @@ then checks that every process of the run is gone.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -121,6 +122,11 @@ def test_cli_ctrl_c_stops_every_process(tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
+            # A launcher killed here cannot stop what it started: do it, so one failure does not leave a
+            # kernel and the --then command behind for the next run to trip over.
+            for found in _processes_mentioning(str(run_dir)) + _processes_mentioning("sleep 617"):
+                with contextlib.suppress(ProcessLookupError, ValueError):
+                    os.kill(int(found.split(":", 1)[0]), signal.SIGKILL)
     assert proc.returncode == 130, "".join(lines) + rest
     assert "every kernel process stopped" in rest
     assert _processes_mentioning(str(run_dir)) == []
