@@ -93,8 +93,10 @@ def generated_city_options(blocks: tuple[int, int]) -> CityOptions:
 
 FAMILIES: dict[str, ContestedFamily] = {
     f.name: f for f in (
-        ContestedFamily("contested-city", "generated", n_brigades=3, civilians=(5, 15), waves=4,
+        ContestedFamily("contested-city", "generated", n_brigades=1, civilians=(5, 15), waves=4,
                         fires_per_wave=(1, 2), wave_gap=20, blocks=((3, 3), (4, 3), (4, 4))),
+        ContestedFamily("contested-town", "generated", n_brigades=3, civilians=(15, 30), waves=5,
+                        fires_per_wave=(2, 3), wave_gap=20, blocks=((5, 5), (6, 5), (6, 6))),
         ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
                         wave_gap=10, map_name="test"),
         ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,

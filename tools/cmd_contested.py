@@ -7,6 +7,9 @@ import argparse
 import json
 from pathlib import Path
 
+from agent.decision.actions import ACTIONS
+from agent.decision.qtable import QTable
+from agent.decision.reward import READINGS
 from sim_lite import benchmarks
 from tools import contested
 from tools.cli import UsageError
@@ -86,7 +89,14 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 def add_train_arguments(p: argparse.ArgumentParser) -> None:
     _common(p)
-    p.add_argument("--from", dest="start", type=Path, required=True, metavar="NPZ", help="table to start from")
+    p.add_argument("--from", dest="start", required=True, metavar="NPZ|zeros",
+                   help="table to start from, or 'zeros' for the seed's empty table (see --default-action, --reward)")
+    p.add_argument("--default-action", choices=ACTIONS, default=None,
+                   help="with --from zeros: the action of states never updated (default: the table's, "
+                        "extinguish_nearest_to_civilian)")
+    p.add_argument("--reward", choices=tuple(READINGS), default="paper",
+                   help="with --from zeros: the reward reading learnt with (default paper)")
+    p.add_argument("--training-cases", type=int, default=40, help="training cases per seed (default 40)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="S", help="training seeds (default 0 1)")
     p.add_argument("--episodes", type=int, default=150, help="episodes per seed (default 150)")
     p.add_argument("--out", type=Path, required=True, metavar="NPZ", help="where the selected table goes")
@@ -97,11 +107,20 @@ def run_train(args: argparse.Namespace) -> int:
 
     if args.cases < 1 or args.episodes < 1:
         raise UsageError("--cases and --episodes must be ≥ 1")
-    start = load_qtable(args.start)
+    if args.training_cases < 1:
+        raise UsageError("--training-cases must be ≥ 1")
+    if args.start == "zeros":
+        extra = {} if args.default_action is None else {"default_action": ACTIONS.index(args.default_action)}
+        start = QTable.zeros(reward=args.reward, **extra)
+    elif args.default_action is not None or args.reward != "paper":
+        raise UsageError("--default-action and --reward apply to --from zeros only (a table keeps its own)")
+    else:
+        start = load_qtable(Path(args.start))
     status = StatusLine(not args.quiet)
     try:
         best, runs = contested.train_and_select(
             start, args.family, args.seeds, episodes=args.episodes, tuning_cases=args.cases,
+            training_cases=args.training_cases,
             maps_dir=args.maps or default_maps_dir(), profile=args.profile,
             on_seed=lambda r: status.show(f"seed {r.seed}: tuning mean {r.tuning_mean:.3f} ({r.cpu_seconds:.0f} s CPU)",
                                           force=True))

@@ -176,3 +176,33 @@ def test_perception_is_the_whole_world_unless_line_of_sight_is_asked():
     assert benchmarks.case_env(case).perception == "omniscient"  # the README's figures
     los = benchmarks.make_cases(SHORT_CITY, "tuning", 1, perception="los")[0]
     assert benchmarks.case_env(los).perception == "los"
+
+
+def test_the_town_family_is_a_larger_city_with_more_civilians_than_the_city_family():
+    town = benchmarks.make_cases("contested-town", "tuning", 2)
+    city = benchmarks.make_cases("contested-city", "tuning", 2)
+    fam = benchmarks.FAMILIES["contested-town"]
+    for case in town:
+        assert case.city.n_buildings >= 150  # a 5 × 5 block grid or larger: many buildings share the outcome
+        assert fam.civilians[0] <= len(case.civilians) <= fam.civilians[1]
+        assert len(case.brigade_roads) == fam.n_brigades
+    assert min(c.city.n_buildings for c in town) > max(c.city.n_buildings for c in city)
+
+
+def test_contested_train_from_an_empty_table_keeps_its_reading_and_default(tmp_path, capsys):
+    from agent.decision.qtable import QTable
+
+    out = tmp_path / "t.npz"
+    assert main(["experiment", "contested-train", "--family", "contested-city", "--from", "zeros",
+                 "--default-action", "extinguish_nearest_to_me", "--reward", "area-hp", "--seeds", "0",
+                 "--episodes", "1", "--cases", "1", "--training-cases", "1", "--out", str(out), "--json",
+                 "--quiet"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["selected_seed"] == 0
+    table = QTable.load(out)
+    assert table.reward == "area-hp" and table.actions[table.default_action] == "extinguish_nearest_to_me"
+    assert table.visits.sum() > 0
+    # The reading and default belong to a fresh table: asked of a saved one, they are one clear error.
+    assert main(["experiment", "contested-train", "--from", str(out), "--reward", "paper-hp",
+                 "--out", str(tmp_path / "u.npz")]) == 2
+    assert "--from zeros only" in capsys.readouterr().err
