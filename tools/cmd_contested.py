@@ -59,6 +59,9 @@ def run_headroom(args: argparse.Namespace) -> int:
     print(f"{h.family}, {h.n} tuning cases, legacy score: oracle over the fixed rules {h.oracle:.3f}, "
           f"best single rule {h.best_rule} {h.best_rule_mean:.3f}, per-state policy search {h.search_mean:.3f} "
           f"(from {h.search_start}, {h.search_evaluations} evaluations, {h.seconds:.0f} s)")
+    for what, m in (("oracle", h.oracle_margin), ("search", h.search_margin)):
+        lo, hi = m["ci95"]
+        print(f"  {what} − best rule, paired: {m['mean']:+.3f} [{lo:+.3f}, {hi:+.3f}]")
     for rule, m in h.rule_means.items():
         print(f"  {rule:32s} {m:.3f}")
     return 0

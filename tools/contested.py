@@ -178,9 +178,21 @@ class Headroom:
     search_actions: list[int]
     search_evaluations: int
     seconds: float
+    # Paired over the tuning cases, against the best single rule: what the oracle and the search gain there.
+    oracle_margin: dict = field(default_factory=dict)
+    search_margin: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
-        return {k: (round(v, 6) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+        def rounded(v: Any) -> Any:
+            if isinstance(v, float):
+                return round(v, 6)
+            if isinstance(v, dict):
+                return {k: rounded(x) for k, x in v.items()}
+            if isinstance(v, list) and v and isinstance(v[0], float):
+                return [round(x, 6) for x in v]
+            return v
+
+        return {k: rounded(v) for k, v in self.__dict__.items()}
 
 
 def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int = 20, sweeps: int = 1,
@@ -266,9 +278,12 @@ def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: i
     best_rule = max(FIXED_RULES, key=lambda r: scores[r].mean())
     start = max(range(NUM_ACTIONS), key=lambda a: scores[ACTIONS[a]].mean())
     actions, found, evals = policy_search(cs, start, max_states=max_states, sweeps=sweeps, on_step=on_step)
-    return Headroom(benchmarks.family(fam).name, len(cs), {r: float(scores[r].mean()) for r in FIXED_RULES}, float(matrix.max(0).mean()),
-                    best_rule, float(scores[best_rule].mean()), ACTIONS[start], found, actions.tolist(), evals,
-                    time.perf_counter() - started)
+    found_scores = score_policy(TablePolicy(actions), cs)
+    return Headroom(benchmarks.family(fam).name, len(cs), {r: float(scores[r].mean()) for r in FIXED_RULES},
+                    float(matrix.max(0).mean()), best_rule, float(scores[best_rule].mean()), ACTIONS[start], found,
+                    actions.tolist(), evals, time.perf_counter() - started,
+                    paired_difference(matrix.max(0), scores[best_rule]).to_json(),
+                    paired_difference(found_scores, scores[best_rule]).to_json())
 
 
 def calibrate_brigades(fam: str, counts: Sequence[int], cases: int, *, maps_dir: Path | None = None,

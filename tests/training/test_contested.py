@@ -150,6 +150,9 @@ def test_headroom_and_calibrate_commands(maps_dir, tmp_path, capsys):
     # No state tried: the policy found is the constant start.
     assert h["search_mean"] == pytest.approx(h["rule_means"][h["search_start"]], abs=1e-6)
     assert (QTable.load(out).greedy_actions() == h["search_actions"]).all()
+    # Paired against the best rule: the oracle never loses to it, and the unchanged start is the best paper action.
+    assert h["oracle_margin"]["mean"] >= 0 and h["oracle_margin"]["n"] == 1
+    assert h["search_margin"]["mean"] == pytest.approx(h["search_mean"] - h["best_rule_mean"], abs=1e-6)
     assert main(["experiment", "contested-calibrate", "--family", "contested-test", "--cases", "1",
                  "--brigades", "1", "--maps", str(maps_dir), "--json"]) == 0
     c = json.loads(capsys.readouterr().out)
