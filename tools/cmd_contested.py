@@ -33,6 +33,8 @@ def add_headroom_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-states", type=int, default=20,
                    help="policy search: the most visited states tried (default 20)")
     p.add_argument("--sweeps", type=int, default=1, help="policy search: coordinate-ascent sweeps (default 1)")
+    p.add_argument("--metric", choices=contested.METRICS, default="legacy",
+                   help="what the figures and the search maximise: the legacy score (default) or √B")
     p.add_argument("--save", type=Path, metavar="NPZ",
                    help="write the policy found as a Q-table (greedy = the searched action of every state)")
 
@@ -44,7 +46,7 @@ def run_headroom(args: argparse.Namespace) -> int:
     try:
         h = contested.headroom(args.family, args.cases, maps_dir=args.maps or default_maps_dir(),
                                profile=args.profile, max_states=args.max_states, sweeps=args.sweeps,
-                               on_step=status.show)
+                               on_step=status.show, metric=args.metric)
     except (FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:
@@ -56,7 +58,7 @@ def run_headroom(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(h.to_json()))
         return 0
-    print(f"{h.family}, {h.n} tuning cases, legacy score: oracle over the fixed rules {h.oracle:.3f}, "
+    print(f"{h.family}, {h.n} tuning cases, {h.metric}: oracle over the fixed rules {h.oracle:.3f}, "
           f"best single rule {h.best_rule} {h.best_rule_mean:.3f}, per-state policy search {h.search_mean:.3f} "
           f"(from {h.search_start}, {h.search_evaluations} evaluations, {h.seconds:.0f} s)")
     for what, m in (("oracle", h.oracle_margin), ("search", h.search_margin)):

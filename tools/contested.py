@@ -159,10 +159,22 @@ def evaluate(table: QTable | None, families: Sequence[str | benchmarks.Contested
 # Headroom on tuning cases: oracle over the fixed rules, best single rule, per-state policy search.
 
 
-def score_policy(policy: Any, cases: Sequence[ContestedCase], envs: Sequence[Any] | None = None) -> np.ndarray:
-    """Legacy score of one policy on each case."""
+METRICS = ("legacy", "sqrt_b")  # what the headroom figures and the search maximise
+
+
+def case_metric(result: Any, metric: str = "legacy") -> float:
+    """The legacy score of an episode, or its building term √B (far less noisy: no civilian's death in it)."""
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; known: {', '.join(METRICS)}")
+    return float(result.legacy) if metric == "legacy" else benchmarks.building_term(result)
+
+
+def score_policy(policy: Any, cases: Sequence[ContestedCase], envs: Sequence[Any] | None = None,
+                 metric: str = "legacy") -> np.ndarray:
+    """Legacy score (or √B) of one policy on each case."""
     envs = envs or [None] * len(cases)
-    return np.array([benchmarks.run_case(c, policy, e).legacy for c, e in zip(cases, envs, strict=True)])
+    return np.array([case_metric(benchmarks.run_case(c, policy, e), metric)
+                     for c, e in zip(cases, envs, strict=True)])
 
 
 @dataclass
@@ -181,6 +193,7 @@ class Headroom:
     # Paired over the tuning cases, against the best single rule: what the oracle and the search gain there.
     oracle_margin: dict = field(default_factory=dict)
     search_margin: dict = field(default_factory=dict)
+    metric: str = "legacy"
 
     def to_json(self) -> dict:
         def rounded(v: Any) -> Any:
@@ -196,14 +209,15 @@ class Headroom:
 
 
 def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int = 20, sweeps: int = 1,
-                  on_step: Callable[[str], None] | None = None) -> tuple[np.ndarray, float, int]:
+                  on_step: Callable[[str], None] | None = None,
+                  metric: str = "legacy") -> tuple[np.ndarray, float, int]:
     """Coordinate ascent over the states' actions on `cases`: start from the constant policy `start`; for the
     `max_states` states visited most by it, in that order, try each other action and keep the best (strictly
     better total). Returns (actions, mean score, evaluations)."""
     envs = [benchmarks.case_env(c) for c in cases]
     actions = np.full(NUM_STATES, int(start), dtype=np.int64)
     probe = TablePolicy(actions)
-    best = score_policy(probe, cases, envs).mean()
+    best = score_policy(probe, cases, envs, metric).mean()
     order = [int(s) for s in np.argsort(-probe.visits, kind="stable") if probe.visits[s] > 0][:max_states]
     evaluations = 1
     for sweep in range(sweeps):
@@ -214,7 +228,7 @@ def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int
                     continue
                 trial = actions.copy()
                 trial[s] = a
-                m = score_policy(TablePolicy(trial), cases, envs).mean()
+                m = score_policy(TablePolicy(trial), cases, envs, metric).mean()
                 evaluations += 1
                 if m > best + 1e-9:
                     best, actions, changed = m, trial, True
@@ -266,24 +280,26 @@ def group_search(fit: Sequence[ContestedCase], check: Sequence[ContestedCase], s
 
 def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: int = 0, maps_dir: Path | None = None,
              profile: str = benchmarks.DEFAULT_PROFILE, max_states: int = 20, sweeps: int = 1,
-             on_step: Callable[[str], None] | None = None) -> Headroom:
+             on_step: Callable[[str], None] | None = None, metric: str = "legacy") -> Headroom:
+    """The headroom figures on `cases` tuning cases, in `metric` (legacy score or √B)."""
     started = time.perf_counter()
     cs = benchmarks.make_cases(fam, "tuning", cases, first_seed, maps_dir=maps_dir, profile=profile)
     scores = {}
     for rule in FIXED_RULES:
-        scores[rule] = np.array([benchmarks.run_case(c, make_strategy(rule)).legacy for c in cs])
+        scores[rule] = score_policy(make_strategy(rule), cs, metric=metric)
         if on_step is not None:
             on_step(f"{fam} {rule}: {scores[rule].mean():.3f}")
     matrix = np.array([scores[r] for r in FIXED_RULES])
     best_rule = max(FIXED_RULES, key=lambda r: scores[r].mean())
     start = max(range(NUM_ACTIONS), key=lambda a: scores[ACTIONS[a]].mean())
-    actions, found, evals = policy_search(cs, start, max_states=max_states, sweeps=sweeps, on_step=on_step)
-    found_scores = score_policy(TablePolicy(actions), cs)
+    actions, found, evals = policy_search(cs, start, max_states=max_states, sweeps=sweeps, on_step=on_step,
+                                          metric=metric)
+    found_scores = score_policy(TablePolicy(actions), cs, metric=metric)
     return Headroom(benchmarks.family(fam).name, len(cs), {r: float(scores[r].mean()) for r in FIXED_RULES},
                     float(matrix.max(0).mean()), best_rule, float(scores[best_rule].mean()), ACTIONS[start], found,
                     actions.tolist(), evals, time.perf_counter() - started,
                     paired_difference(matrix.max(0), scores[best_rule]).to_json(),
-                    paired_difference(found_scores, scores[best_rule]).to_json())
+                    paired_difference(found_scores, scores[best_rule]).to_json(), metric)
 
 
 def calibrate_brigades(fam: str, counts: Sequence[int], cases: int, *, maps_dir: Path | None = None,

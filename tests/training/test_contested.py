@@ -209,3 +209,16 @@ def test_contested_train_from_an_empty_table_keeps_its_reading_and_default(tmp_p
     assert main(["experiment", "contested-train", "--from", str(out), "--reward", "paper-hp",
                  "--out", str(tmp_path / "u.npz")]) == 2
     assert "--from zeros only" in capsys.readouterr().err
+
+
+def test_headroom_in_the_building_term(maps_dir, capsys):
+    assert main(["experiment", "contested-headroom", "--family", "contested-test", "--cases", "1",
+                 "--max-states", "0", "--metric", "sqrt_b", "--maps", str(maps_dir), "--json", "--quiet"]) == 0
+    h = json.loads(capsys.readouterr().out)
+    assert h["metric"] == "sqrt_b"
+    case = benchmarks.make_cases("contested-test", "tuning", 1, maps_dir=maps_dir)[0]
+    adf = benchmarks.building_term(benchmarks.run_case(case, make_strategy("adf")))
+    assert h["rule_means"]["adf"] == pytest.approx(adf, abs=1e-6)
+    assert all(0.0 <= v <= 1.0 for v in h["rule_means"].values())
+    with pytest.raises(ValueError, match="unknown metric"):
+        contested.case_metric(None, "rsl")
