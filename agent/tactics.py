@@ -24,10 +24,12 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    did not show its target is dropped for that building; a fire left without any is no longer chosen.
 3. **Divide the work.** A fire needs as many brigades as can cool it within a step or two
    (`brigades_needed`, from its heat capacity and temperature, SIMULATION.md §1); a stale fire needs one (to
-   look). A fight that would take every brigade not refilling leaves one of them on patrol while buildings
-   go unseen (`KEEP_LOOKOUT_FROM`, `LOOKOUT_AFTER`). A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the
+   look). A fire is *saturated* for a brigade when that many mates nearer to it already claim it; the
    strategy then chooses again among the fires left (fixed rules only: a learner decides once). The nearest
-   brigades fight and the rest are handed the other fires, or patrol.
+   brigades fight and the rest are handed the other fires, or patrol. While buildings go unseen and nobody
+   patrols, a team of `KEEP_LOOKOUT_FROM` or more keeps a lookout: one free brigade not yet shooting (the one
+   with the least water, so every mate names the same one from what it hears) joins no fire a mate already
+   claims. It fights only a fire nobody claims, else patrols.
 4. **Find fires early.** A brigade with nothing to fight patrols: it heads for the lookout area whose line of
    sight covers the most *stale* buildings per step of travel (staleness squared, capped; next to a known
    fire it counts `NEAR_FIRE_WEIGHT` times), skipping what mates see or are heading to see. On the test map
@@ -89,10 +91,12 @@ DETOUR = 1.3
 MATES_LOOKOUT_FACTOR = 0.25
 #: Extra path cost (mm) of fighting a fresh fire from an in-range spot that does not see it.
 NON_VANTAGE_PENALTY_MM = 40000.0
-#: With this many brigades or more, a fire never takes all of them while buildings go unseen: one patrols.
+#: With this many brigades or more, the team's fights never take all of them while buildings go unseen: one
+#: patrols.
 KEEP_LOOKOUT_FROM = 4
-#: Steps a building may go unseen before a fight that would take every free brigade leaves one out (live, a
-#: fire that ignited while the team fought another was found 57 steps late; fires reach a neighbour in ~12).
+#: Steps a building may go unseen before the team needs a lookout (live, test map seed 2: all four brigades
+#: fought and refilled for big building 959 while two fires ignited nearby and were never seen; fires reach a
+#: neighbour in ~12 steps).
 LOOKOUT_AFTER = 8
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
@@ -519,6 +523,8 @@ def decide(s: Situation) -> Command:
         return _fight(s, here, called)
 
     target = _choose_target(s)
+    if target is not None and _on_lookout(s) and _claimed(s)[target]:
+        target = _choose_unclaimed(s)
     if target is None:
         mem.target = None
         if _should_top_up(s):
@@ -558,14 +564,33 @@ def _saturated(s: Situation, view: FireView) -> np.ndarray:
 def _needed(s: Situation, b: int) -> int:
     if s.age(b) > FRESH_STEPS:
         return 1  # only a look is needed before anything else
-    need = s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
-    if s.team_size >= KEEP_LOOKOUT_FROM:
-        # Brigades that can fight now: refilling mates cannot. Live, three fought one big fire while the
-        # fourth refilled, and nobody saw the next fire start.
-        free = s.team_size - sum(1 for _, st in s.board.mates(s.me.id, s.time) if st.mode == "refill")
-        if need >= free >= 2 and _lookout_wanted(s):
-            need = free - 1  # one brigade keeps looking while the rest fight
-    return need
+    return s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
+
+
+def _claimed(s: Situation) -> np.ndarray:
+    """Buildings some mate says it fights, approaches or verifies."""
+    out = np.zeros(s.view.static.n_buildings, dtype=bool)
+    for _, st in s.board.mates(s.me.id, s.time):
+        if st.target is not None and st.mode in ("fight", "approach", "verify"):
+            out[st.target] = True
+    return out
+
+
+def _on_lookout(s: Situation) -> bool:
+    """Is this brigade the team's lookout (rule 3)? Brigades free to fight are those not refilling; the
+    lookout is the free one with the least water among those not shooting (ties: the highest id), as the
+    board shows them. Live, a refilling brigade cannot look (a refuge sees almost nothing), a shooting one
+    should not stop, and a lookout with a full tank left a big fire short of water."""
+    if s.team_size < KEEP_LOOKOUT_FROM or not _lookout_wanted(s):
+        return False
+    free = [(b, st) for b, st in s.board.mates(s.me.id, s.time) if st.mode != "refill"]
+    if not free:
+        return False  # we are the only brigade free to fight
+    mine = s.board.status.get(s.me.id)
+    if mine is not None and mine.time >= s.time - 1 and mine.mode == "fight":
+        return False
+    me = (s.me.water, -s.me.id)
+    return all(st.mode == "fight" or (st.water, -b) > me for b, st in free)
 
 
 def _lookout_wanted(s: Situation) -> bool:
@@ -588,6 +613,18 @@ def _choose_target(s: Situation) -> int | None:
         return target
     fier = view.fieryness.copy()
     fier[saturated] = UNBURNT
+    if not on_fire(fier).any():
+        return None
+    return s.chooser.choose(replace(view, fieryness=fier))
+
+
+def _choose_unclaimed(s: Situation) -> int | None:
+    """The lookout's fight: the strategy's choice among the fires no mate claims (fixed rules), else none."""
+    if not s.chooser.rechoose:
+        return None
+    view = s.map.without_hopeless(s.view)
+    fier = view.fieryness.copy()
+    fier[_claimed(s)] = UNBURNT
     if not on_fire(fier).any():
         return None
     return s.chooser.choose(replace(view, fieryness=fier))

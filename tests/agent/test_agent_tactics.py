@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import fb_worlds as worlds
+import numpy as np
 import pytest
 from fb_worlds import sense
 
@@ -415,18 +418,55 @@ def _test_map_situation(traces_dir, mates: list[tactics.Status], me_area: int) -
                              refill_places=[255, 960], team_size=1 + len(mates))
 
 
-def test_a_fight_for_every_brigade_not_refilling_leaves_one_of_them_on_lookout(traces_dir):
-    """Live (radio team, seed 2): three brigades fought big building 959 while the fourth refilled, and the
-    next fire started where nobody looked. 959 needs all four; with one refilling, two fight, one patrols."""
+def test_the_free_brigade_with_least_water_not_shooting_keeps_the_lookout(traces_dir):
+    """Live (radio team, seed 2): all four brigades fought and refilled for big building 959 while 247 and 939
+    ignited nearby and were never seen. With buildings unseen and nobody patrolling, one brigade free to fight
+    and not shooting (the one with least water, which every mate can tell from the board) joins no claimed
+    fight."""
     g = _test_map_situation(traces_dir, [], 968).map.graph
     b959 = _test_map_situation(traces_dir, [], 968).view.static.index_of[959]
 
     def mate(area: int, water: int, mode: str, target: int | None = None) -> tactics.Status:
         return tactics.Status(29, area, tuple(float(c) for c in g.xy[g.index[area]]), water, mode, target)
 
+    def decide(mates: list[tactics.Status], mine: str | None = None, water: int = 15000) -> tactics.Command:
+        s = _test_map_situation(traces_dir, mates, 968)
+        s = replace(s, me=replace(s.me, water=water))
+        if mine is not None:  # what we did last step
+            s.board.post(s.me.id, tactics.Status(29, 968, s.me.xy, 15000, mine, b959))
+        return tactics.decide(s)
+
+    def patrols(a: tactics.Command) -> bool:
+        return isinstance(a, Move) and a.reason.startswith("patrol")
+
     near = [mate(275, 12000, "fight", b959), mate(266, 12000, "fight", b959)]
-    a = tactics.decide(_test_map_situation(traces_dir, [*near, mate(255, 3000, "refill")], 968))
-    assert isinstance(a, Move) and a.reason.startswith("patrol")
-    # The fourth fighting far away instead of refilling: nobody is free to look, so we join the fight.
-    a = tactics.decide(_test_map_situation(traces_dir, [*near, mate(924, 12000, "fight", b959)], 968))
-    assert isinstance(a, Move | Extinguish) and not a.reason.startswith("patrol")
+    assert patrols(decide([*near, mate(255, 3000, "refill")]))  # the refilling mate cannot look
+    assert patrols(decide([*near, mate(924, 12000, "fight", b959)]))  # every mate shoots: we look
+    # Someone looks already, or a mate not shooting has less water (or as much and a higher id), or we
+    # shoot: we fight.
+    assert not patrols(decide([*near, mate(924, 12000, "patrol")]))
+    assert not patrols(decide([*near, mate(924, 12000, "approach", b959)]))  # it has less water than we
+    assert not patrols(decide([*near, mate(924, 15000, "approach", b959)]))  # as much: the higher id looks
+    assert patrols(decide([*near, mate(924, 12000, "approach", b959)], water=9000))  # we have less
+    assert not patrols(decide([*near, mate(924, 12000, "fight", b959)], mine="fight"))
+    # Every other building seen just now: no lookout is needed.
+    s = _test_map_situation(traces_dir, [*near, mate(924, 12000, "fight", b959)], 968)
+    s.last_seen[:] = s.time
+    assert not patrols(tactics.decide(s))
+
+
+def test_the_lookout_fights_a_fire_nobody_claims(traces_dir):
+    """The lookout leaves claimed fights to its mates, not a fire that nobody fights."""
+    s = _test_map_situation(traces_dir, [], 968)
+    g, static = s.map.graph, s.view.static
+    b959, b939 = static.index_of[959], static.index_of[939]
+    for k in range(3):
+        st = tactics.Status(29, 275, tuple(float(c) for c in g.xy[g.index[275]]), 12000, "fight", b959)
+        s.board.post(worlds.BRIGADE + 1 + k, st)
+    fier, temp = s.view.fieryness.copy(), s.view.temperature.copy()
+    fier[b939], temp[b939] = 1, 150
+    s.last_seen[b939] = s.time
+    view = replace(s.view, fieryness=fier, temperature=temp)
+    hottest = tactics.Chooser(lambda v: int(np.argmax(np.where(v.fieryness == 1, v.temperature, -1))))
+    a = tactics.decide(replace(s, view=view, chooser=hottest, team_size=4))
+    assert isinstance(a, Move | Extinguish) and a.reason.endswith("939"), a
