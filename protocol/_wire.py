@@ -90,18 +90,29 @@ def iter_fields(buf: bytes, pos: int, end: int):
 # ---- encoding -----------------------------------------------------------------------------------
 
 
-def varint(v: int) -> bytes:
-    """Unsigned varint; a negative int32 is written as its 64-bit two's complement (10 bytes)."""
+def _varint(v: int) -> bytes:
     if v < 0:
         v += _U64
-    if v < 0x80:
-        return bytes((v,))
     out = bytearray()
     while v >= 0x80:
         out.append((v & 0x7F) | 0x80)
         v >>= 7
     out.append(v)
     return bytes(out)
+
+
+#: Every varint below 2**14 (lengths, keys, codes, small values): the encoder's most frequent call is a lookup.
+_SMALL_VARINTS = tuple(_varint(v) for v in range(1 << 14))
+_MINUS_ONE = _varint(-1)  # "no destination" and other absent coordinates
+
+
+def varint(v: int) -> bytes:
+    """Unsigned varint; a negative int32 is written as its 64-bit two's complement (10 bytes)."""
+    if 0 <= v < 16384:
+        return _SMALL_VARINTS[v]
+    if v == -1:
+        return _MINUS_ONE
+    return _varint(v)
 
 
 def check_int32(v: int, what: str) -> int:

@@ -342,13 +342,17 @@ class _Spec(NamedTuple):
     by_key: dict[int, Component]
     canonical: tuple[int, ...]
     label: str
+    what: dict[int, str]  # component key -> how an error names it (built once: encoding is per step)
 
 
-_SPECS: dict[int, _Spec] = {
-    urn: _Spec(cls, {c.key.value: c for c in cls.COMPONENTS}, tuple(c.key.value for c in cls.COMPONENTS),
-               name_of(urn, MESSAGE_BY_CODE))
-    for urn, cls in MESSAGE_CLASSES.items()
-}
+def _spec(urn: int, cls: type[Message]) -> _Spec:
+    label = name_of(urn, MESSAGE_BY_CODE)
+    keys = tuple(c.key.value for c in cls.COMPONENTS)
+    return _Spec(cls, {c.key.value: c for c in cls.COMPONENTS}, keys, label,
+                 {k: f"{label} component {name_of(k, COMPONENT_BY_CODE)}" for k in keys})
+
+
+_SPECS: dict[int, _Spec] = {urn: _spec(urn, cls) for urn, cls in MESSAGE_CLASSES.items()}
 
 
 # ---- decoding -----------------------------------------------------------------------------------
@@ -658,7 +662,7 @@ def _encode(msg: Message, keep_order: bool) -> bytes:
         if comp is None:
             parts.append(_entry(key, bytes(extra[key])))
             continue
-        what = f"{spec.label} component {name_of(key, COMPONENT_BY_CODE)}"
+        what = spec.what[key]
         try:
             body = _component_bytes(comp.kind, getattr(msg, comp.attr), what, keep_order)
         except (TypeError, AttributeError, ValueError) as exc:
