@@ -20,7 +20,7 @@ from sim_lite.gml import MapError
 from tools import datapaths, evaluation, executor
 from tools.cli import UsageError, interruptible, load_qtable
 from tools.progress import StatusLine
-from tools.training import TRAINING_PROFILE
+from tools.training import TRAINING_WORLD, TrainingWorld
 
 
 def default_qtable() -> Path:
@@ -61,7 +61,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
                         "see `firebrigade evaluate --live --help` for its options")
+    from sim_lite.perception import PERCEPTION_MODES
+    from sim_lite.world_profile import PROFILE_NAMES
+
+    g = p.add_argument_group("world (default: the one the table was trained in, else "
+                             f"{TRAINING_WORLD.profile}/{TRAINING_WORLD.perception})")
+    g.add_argument("--profile", choices=PROFILE_NAMES, help="world profile (sim_lite/world_profile.py)")
+    g.add_argument("--perception", choices=PERCEPTION_MODES, help="los (the kernel's line of sight) or omniscient")
     executor.add_executor_arguments(p, what="cases")
+
+
+def world_for(args: argparse.Namespace, table) -> TrainingWorld:  # noqa: ANN001 - a QTable or None
+    """The world to evaluate in: the flags given, the rest from the table's training world (or the default)."""
+    base = (TrainingWorld.of_table(table) if table is not None else None) or TRAINING_WORLD
+    return TrainingWorld(args.profile or base.profile, args.perception or base.perception, base.ignitions)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,7 +88,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--map: {exc}") from None
     table = None
     if not args.no_qtable:
-        table = load_qtable(args.qtable or default_qtable(), profile=TRAINING_PROFILE)  # sim_lite's world
+        table = load_qtable(args.qtable or default_qtable())
+    world = world_for(args, table)
+    if table is not None:
+        from sim_lite.world_profile import check_played_in
+
+        check_played_in(table.world_profile, world.profile, f"Q-table {args.qtable or default_qtable()}")
     scenarios = list(args.scenarios) if args.scenarios else list(evaluation.DEFAULT_SCENARIOS)
     scenarios += [f"{d.name}-{layout}" for d in args.map for layout in evaluation.LAYOUTS
                   if f"{d.name}-{layout}" not in scenarios]
@@ -94,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
 
     total = len(scenarios) * args.seeds
     status = StatusLine(not args.quiet)
-    journal = _journal(args, table, scenarios, names)
+    journal = _journal(args, table, scenarios, names, world)
     progress = executor.TaskProgress("evaluate", total, status)
     progress.skipped = len(journal.units)  # finished by an earlier run: resumed, not played again
 
@@ -121,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         pool = executor.executor_from(args, progress)
         ev = evaluation.evaluate(table, scenarios, seeds=args.seeds, strategies=names, maps_dir=args.maps,
                                  extra_maps=args.map, n_brigades=args.brigades, first_seed=args.first_seed,
-                                 on_case=on_case, png_dir=args.png_dir, executor=pool, finished=finished)
+                                 on_case=on_case, png_dir=args.png_dir, executor=pool, finished=finished,
+                                 world=world)
     except (MapError, FileNotFoundError, ValueError, executor.ExecutorError, executor.TaskError) as exc:
         journal.close(complete=False)
         raise UsageError(str(exc)) from None
@@ -149,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(ev.results_json()))
         return 0
-    print(f"legacy score (A + H)·√B at the last step, mean [95% t-interval] over {args.seeds} seeds")
+    print(f"legacy score (A + H)·√B at the last step, mean [95% t-interval] over {args.seeds} seeds, in the "
+          f"{world.profile} world ({world.perception})")
     print()
     print(ev.markdown())
     margins = ev.margins_markdown()
@@ -167,7 +187,8 @@ def _case_key(case: evaluation.CaseRef) -> str:
     return f"{case.scenario}/{case.index}"
 
 
-def _journal(args: argparse.Namespace, table, scenarios: list[str], names: list[str]):  # noqa: ANN001
+def _journal(args: argparse.Namespace, table, scenarios: list[str], names: list[str],  # noqa: ANN001
+             world: TrainingWorld):
     """The run's checkpoint journal (`tools.journal`): resumed with --resume, else a fresh one."""
     import hashlib
 
@@ -178,7 +199,7 @@ def _journal(args: argparse.Namespace, table, scenarios: list[str], names: list[
     settings = {"qtable": None if table is None else hashlib.sha256(table.values.tobytes()).hexdigest()[:16],
                 "scenarios": scenarios, "strategies": names, "seeds": args.seeds, "first_seed": args.first_seed,
                 "brigades": args.brigades, "maps": str(args.maps) if args.maps else None,
-                "map": [str(d) for d in args.map]}
+                "map": [str(d) for d in args.map], "world": world.to_json()}
     if not args.resume:
         return Journal(path, settings)
     try:

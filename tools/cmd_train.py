@@ -105,6 +105,29 @@ def rule_from(args: argparse.Namespace) -> training.Convergence:
                                 max_episodes=args.max_episodes)
 
 
+def add_world_arguments(p: argparse.ArgumentParser) -> None:
+    """The sim_lite world a curriculum trains in (`training.TrainingWorld`), read back by `world_from`."""
+    from sim_lite.perception import PERCEPTION_MODES
+    from sim_lite.world_profile import PROFILE_NAMES
+
+    w = training.RECIPE_WORLD
+    g = p.add_argument_group("world (defaults: the shipped table's, the kernel's fire-era world)")
+    g.add_argument("--profile", choices=PROFILE_NAMES, default=w.profile,
+                   help="world profile, the same named world as `kernel --profile` and FireEnv(profile=...) "
+                        f"(sim_lite/world_profile.py; default {w.profile}; paper: fire hurts civilians)")
+    g.add_argument("--perception", choices=PERCEPTION_MODES, default=w.perception,
+                   help=f"what a brigade sees: los, the kernel's line of sight, or omniscient (default {w.perception})")
+    g.add_argument("--ignitions", choices=("staged", "profile"), default=w.ignitions,
+                   help="staged: the lessons' own fires only (the curriculum's shape); profile: the profile's "
+                        f"random ignitions too (default {w.ignitions})")
+
+
+def world_from(args: argparse.Namespace) -> training.TrainingWorld:
+    w = training.RECIPE_WORLD
+    return training.TrainingWorld(getattr(args, "profile", w.profile), getattr(args, "perception", w.perception),
+                                  getattr(args, "ignitions", w.ignitions))
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lessons", default="1-6", help="lessons to train, e.g. 1-6, 1-5, 6 or 1,3,5 (default 1-6)")
     p.add_argument("--seed", type=int, default=0, help="training seed: maps, placements, exploration (default 0)")
@@ -125,6 +148,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="record a small re-evaluation (scenarios, seeds, results) in the table's provenance, "
                         "which tests replay to prove the table still plays the same")
     add_training_flags(p)
+    add_world_arguments(p)
     from tools.executor import add_executor_arguments
 
     add_executor_arguments(p, what="the seeds of --seeds")
@@ -203,26 +227,29 @@ CHECK = {"scenarios": ["heldout-3fires", "heldout-4fires"], "seeds": 3,
          "strategies": ["qtable", "extinguish_nearest_to_civilian", "random"]}
 
 
-def reevaluation_check(table: QTable) -> dict:
+def reevaluation_check(table: QTable, world: training.TrainingWorld) -> dict:
+    """The CHECK evaluation of `table` in the world it was trained in (recorded, so a replay plays the same)."""
     from tools import evaluation
 
-    ev = evaluation.evaluate(table, CHECK["scenarios"], seeds=CHECK["seeds"], strategies=CHECK["strategies"])
-    return {**CHECK, "results": ev.results_json()["results"]}
+    ev = evaluation.evaluate(table, CHECK["scenarios"], seeds=CHECK["seeds"], strategies=CHECK["strategies"],
+                             world=world)
+    return {**CHECK, "world": world.to_json(), "results": ev.results_json()["results"]}
 
 
 def run(args: argparse.Namespace) -> int:
     from tools import train_checkpoint as ckpt
 
     lessons = lessons_from(args)
-    hyper, rule = hyper_from(args), rule_from(args)
+    hyper, rule, world = hyper_from(args), rule_from(args), world_from(args)
     if args.seeds is not None:
         from tools import sweep
 
         if args.resume:
             raise UsageError("--resume continues one table's curriculum; a --seeds sweep is re-run whole")
-        return sweep.run_sweep(args, lessons, hyper, rule, load_qtable(args.init) if args.init is not None else None)
+        return sweep.run_sweep(args, lessons, hyper, rule, load_qtable(args.init) if args.init is not None else None,
+                               world=world)
     checkpoint = ckpt.checkpoint_path(args.out)
-    run_settings = ckpt.settings(args.seed, lessons, hyper, rule)
+    run_settings = ckpt.settings(args.seed, lessons, hyper, rule, world)
     done: list[training.LessonResult] = []
     if args.resume:
         if args.init is not None:
@@ -250,9 +277,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = training.train_curriculum(lessons, seed=args.seed, table=table, hyper=hyper, rule=rule,
                                            on_episode=on_episode, on_lesson_start=progress.start,
-                                           on_lesson_done=on_lesson_done, done=done)
+                                           on_lesson_done=on_lesson_done, done=done, world=world)
         if args.check:
-            result.table.provenance["check"] = reevaluation_check(result.table)
+            result.table.provenance["check"] = reevaluation_check(result.table, world)
         result.table.save(args.out)
         complete = True
     except KeyboardInterrupt:
@@ -275,7 +302,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary))
         return 0
     print(f"trained lessons {args.lessons} from seed {args.seed} in {result.seconds:.1f} s "
-          f"({len(result.episodes)} episodes)")
+          f"({len(result.episodes)} episodes) in the {world.profile} world ({world.perception}, "
+          f"{world.ignitions} fires)")
     print(f"| lesson | name | episodes | converged | mean episode score, last {rule.window} episodes | seconds |")
     print("|---|---|---|---|---|---|")
     for r in result.lessons:

@@ -23,7 +23,7 @@ from sim_lite.city import City, Scenario
 from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
 from sim_lite.gml import load_map
 from sim_lite.procgen import CityOptions, generate_city
-from tools.training import make_env, paper_fire_layout, training_city_options
+from tools.training import TrainingWorld, make_env, paper_fire_layout, training_city_options
 
 # ---------------------------------------------------------------------------------------------------------
 # Statistics: mean and a 95% Student-t interval over seeds; paired differences for "by how much".
@@ -334,9 +334,11 @@ class Outcome:
 
 
 def run_case(case: Case, strategies: Sequence[str], table: QTable | None,
-             on_end: Callable[[Case, str, FireEnv], None] | None = None) -> list[Outcome]:
-    """Every strategy on one case, same episode seed (paired comparison)."""
-    env = make_env(case.city, scenario=case.placement, n_brigades=len(case.placement.fire_brigades),
+             on_end: Callable[[Case, str, FireEnv], None] | None = None,
+             world: TrainingWorld | None = None) -> list[Outcome]:
+    """Every strategy on one case in `world` (default `training.TRAINING_WORLD`), same episode seed (paired
+    comparison)."""
+    env = make_env(case.city, world=world, scenario=case.placement, n_brigades=len(case.placement.fire_brigades),
                    fire_config=case.fire_config, steps=case.steps)
     out = []
     for name in strategies:
@@ -413,7 +415,7 @@ class CaseRef:
 
 def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategies: Sequence[str],
                   table: QTable | None, png_dir: Path | None = None,
-                  paper: tuple[City, int] | None = None) -> list[Outcome]:
+                  paper: tuple[City, int] | None = None, world: TrainingWorld | None = None) -> list[Outcome]:
     """Case `index` of a family, rebuilt from (family, index) and played by every strategy: the unit of work
     of an evaluation (a worker rebuilds the case rather than receive its city). `paper` is the paper city
     found by the caller (`paper_city`), so a worker on another machine need not search for it again. With
@@ -429,7 +431,7 @@ def evaluate_case(family: ScenarioFamily, index: int, n_brigades: int, strategie
             render_city(case.city, env.last_view, png_dir / f"{case.scenario}-{strategy}.png",
                         title=f"{case.scenario}: {strategy}, score {env.final_score.legacy:.3f}")
 
-    return run_case(case, strategies, table, on_end)
+    return run_case(case, strategies, table, on_end, world)
 
 
 def prepare(families: Sequence[ScenarioFamily]) -> None:
@@ -457,8 +459,10 @@ def evaluate(
     png_dir: Path | None = None,
     executor: Any = None,
     finished: Callable[[CaseRef], list[Outcome] | None] | None = None,
+    world: TrainingWorld | None = None,
 ) -> Evaluation:
-    """Every strategy on every case, on `executor` (`tools.executor`; default serial), in case order.
+    """Every strategy on every case in `world` (default `training.TRAINING_WORLD`), on `executor`
+    (`tools.executor`; default serial), in case order.
     `on_case` sees each case's outcomes as it finishes (in this process, in finishing order); `finished`
     may return the outcomes of a case done by an earlier run, which is then not played again; pictures of
     the first seed's episodes go to `png_dir`."""
@@ -477,7 +481,7 @@ def evaluate(
     tasks = [Task(f"{ref.scenario} case {ref.index}", evaluate_case,
                   (families[ref.scenario], ref.index, n_brigades, names, table,
                    png_dir if ref.index == first_seed else None,
-                   paper if families[ref.scenario].kind == "paper" else None)) for ref in todo]
+                   paper if families[ref.scenario].kind == "paper" else None, world)) for ref in todo]
 
     def done(i: int, _task: Task, result: Any) -> None:
         if on_case is not None and isinstance(result, list) and result:

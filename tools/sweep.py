@@ -54,10 +54,10 @@ class SeedResult:
 
 
 def train_seed(lessons: Sequence[int], seed: int, table: QTable | None, hyper: training.Hyperparameters,
-               rule: training.Convergence) -> SeedResult:
-    """The curriculum from one seed: the unit of work of a sweep (wherever it runs)."""
+               rule: training.Convergence, world: training.TrainingWorld | None = None) -> SeedResult:
+    """The curriculum from one seed in `world`: the unit of work of a sweep (wherever it runs)."""
     start = table.copy() if table is not None else None
-    result = training.train_curriculum(lessons, seed=seed, table=start, hyper=hyper, rule=rule)
+    result = training.train_curriculum(lessons, seed=seed, table=start, hyper=hyper, rule=rule, world=world)
     return SeedResult(seed, result.table, result.to_json(), training.episodes_csv(result.episodes))
 
 
@@ -109,7 +109,8 @@ def to_json(rows: Sequence[dict], summary: dict) -> str:
 
 
 def run_sweep(args, lessons: list[int], hyper: training.Hyperparameters, rule: training.Convergence,
-              table: QTable | None) -> int:  # noqa: ANN001 - the argparse Namespace of `train`
+              table: QTable | None,
+              world: training.TrainingWorld | None = None) -> int:  # noqa: ANN001 - `train`'s Namespace
     """`train --seeds`: the tasks, the executor, the files, the summary (human or ``--json``)."""
     from tools import executor as ex
     from tools.cli import UsageError
@@ -121,7 +122,7 @@ def run_sweep(args, lessons: list[int], hyper: training.Hyperparameters, rule: t
         raise UsageError(f"--seeds: {exc}") from None
     if args.plot is not None or args.check:
         raise UsageError("--plot and --check train one table: use them with --seed, not --seeds")
-    tasks = [ex.Task(f"seed {s}", train_seed, (lessons, s, table, hyper, rule)) for s in seeds]
+    tasks = [ex.Task(f"seed {s}", train_seed, (lessons, s, table, hyper, rule, world)) for s in seeds]
     progress = ex.TaskProgress("train", len(tasks), StatusLine(not args.quiet))
     pool = None
     try:

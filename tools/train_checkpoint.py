@@ -25,10 +25,11 @@ def checkpoint_path(out: Path) -> Path:
     return out.with_name(f"{out.stem}.checkpoint{out.suffix or '.npz'}")
 
 
-def settings(seed: int, lessons: list[int], hyper: training.Hyperparameters, rule: training.Convergence) -> dict:
+def settings(seed: int, lessons: list[int], hyper: training.Hyperparameters, rule: training.Convergence,
+             world: training.TrainingWorld | None = None) -> dict:
     """What a resumed run must share with the run that wrote the checkpoint."""
     return {"seed": int(seed), "lessons": list(lessons), "hyperparameters": hyper.to_json(),
-            "convergence": rule.to_json()}
+            "convergence": rule.to_json(), "world": (world or training.TRAINING_WORLD).to_json()}
 
 
 def save(path: Path, result: training.CurriculumResult, run_settings: dict) -> Path:

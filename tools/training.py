@@ -265,9 +265,10 @@ def parse_lessons(text: str) -> list[int]:
 class TrainingWorld:
     """The world a curriculum trains in, recorded in the table's provenance ("world").
 
-    The default is the world of the shipped tables: the `paper` profile's civilians (fire hurts them), the
-    lessons' staged fires only (``ignitions="staged"``; ``"profile"`` adds the profile's random ignitions) and
-    the whole world in view (``perception="omniscient"``; ``"los"``: the kernel's line of sight)."""
+    The default is the world of the tables trained before issue 12: the `paper` profile's civilians (fire hurts
+    them), the lessons' staged fires only (``ignitions="staged"``; ``"profile"`` adds the profile's random
+    ignitions) and the whole world in view (``perception="omniscient"``; ``"los"``: the kernel's line of sight).
+    The shipped recipe trains in `RECIPE_WORLD`."""
 
     profile: str = "paper"
     perception: str = "omniscient"
@@ -293,9 +294,26 @@ class TrainingWorld:
         return {"profile": self.profile, "perception": self.perception, "ignitions": self.ignitions,
                 "simulator": "sim_lite"}
 
+    @staticmethod
+    def of_table(table: QTable) -> TrainingWorld | None:
+        """The sim_lite world a table's provenance records it was trained in; None if it records none (or
+        was last trained on the kernel, a world sim_lite can only approximate)."""
+        world = table.provenance.get("world")
+        if not isinstance(world, dict) or world.get("simulator") != "sim_lite":
+            return None
+        return TrainingWorld(world["profile"], world.get("perception", "omniscient"),
+                             world.get("ignitions", "staged"))
 
+
+#: sim_lite's default world for training and evaluation code that names none (the experiments, benchmarks and
+#: tests whose recorded figures were measured there): the `paper` profile, omniscient, staged fires.
 TRAINING_WORLD = TrainingWorld()
 TRAINING_PROFILE = TRAINING_WORLD.profile
+#: The shipped recipe's world (`firebrigade train`'s default; qtables/pretrained.npz): the kernel's `fire-era`
+#: profile that `finetune` and the live runs play (fire never hurts a civilian), seen by line of sight as the
+#: live brigades see. Fires are the lessons' staged ones only, so the curriculum keeps the paper's shape: the
+#: profile's random ignitions (λ 0.05 a step) would light about 6 more fires in lesson 1's one-fire city.
+RECIPE_WORLD = TrainingWorld("fire-era", "los", "staged")
 
 
 def make_env(city: City, *, world: TrainingWorld | None = None, **kwargs: Any) -> FireEnv:
@@ -810,7 +828,8 @@ def episodes_csv(records: Sequence[EpisodeRecord]) -> str:
 
 __all__ = [
     "CSV_COLUMNS", "LESSONS", "Convergence", "ConvergenceTracker", "CurriculumResult", "EpisodeRecord",
-    "Hyperparameters", "LessonMap", "TrainingWorld", "LessonResult", "LessonSpec", "build_lesson", "build_lesson_map",
+    "Hyperparameters", "LessonMap", "LessonResult", "LessonSpec", "RECIPE_WORLD", "TRAINING_WORLD", "TrainingWorld",
+    "build_lesson", "build_lesson_map",
     "converged_at", "episode_score", "episodes_csv", "lesson_spec", "parse_lessons", "play_episode",
     "policy_signature", "train_curriculum", "train_on_maps",
 ]

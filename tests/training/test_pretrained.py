@@ -8,6 +8,7 @@ from agent.decision.features import FeatureBins
 from agent.decision.qtable import QTable
 from tools import evaluation
 from tools.cmd_evaluate import default_qtable
+from tools.training import RECIPE_WORLD, TrainingWorld
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +31,17 @@ def test_pretrained_loads_with_current_features_and_says_how_it_was_made(pretrai
 
 
 def _check(table: QTable, spec: dict) -> dict:
-    ev = evaluation.evaluate(table, spec["scenarios"], seeds=spec["seeds"], strategies=spec["strategies"])
+    world = TrainingWorld(**{k: v for k, v in spec["world"].items() if k != "simulator"})
+    ev = evaluation.evaluate(table, spec["scenarios"], seeds=spec["seeds"], strategies=spec["strategies"],
+                             world=world)
     return ev.results_json()
+
+
+def test_pretrained_was_trained_in_the_world_finetuning_and_the_kernel_play(pretrained):
+    # The kernel's fire-era profile (fire never hurts a civilian), by line of sight: what `finetune` meets.
+    assert pretrained.world_profile == "fire-era"
+    assert pretrained.provenance["world"] == RECIPE_WORLD.to_json() == pretrained.provenance["check"]["world"]
+    assert TrainingWorld.of_table(pretrained) == RECIPE_WORLD
 
 
 def test_pretrained_reevaluates_deterministically(pretrained):
@@ -41,11 +51,6 @@ def test_pretrained_reevaluates_deterministically(pretrained):
     assert [r["scenario"] for r in first["results"]] == [r["scenario"] for r in spec["results"]]
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped table's check was recorded when sim_lite played its own "
-                   "tactics (nearest refill place, no search) and walked through area centres; sim_lite now plays "
-                   "agent.tactics and walks through the shared edges (issue 12), so the same table scores "
-                   "differently (see the README, Table 1); retraining the shipped table is issue 12 item 5. "
-                   "Strict: once it is retrained this must pass.")
 def test_pretrained_reevaluates_to_the_numbers_recorded_when_it_was_made(pretrained):
     # A change here means sim_lite or the decision module no longer plays this table as it did (regenerate it:
     # `firebrigade train --seed <its seed> --check --out qtables/pretrained.npz`).

@@ -56,10 +56,29 @@ def test_train_cli_writes_table_csv_and_json(tmp_path, capsys):
     # The defaults are the shipped table's recipe (the paper's rates with γ 0.99) ...
     assert prov["hyperparameters"] == training.RECIPE.to_json()
     assert prov["hyperparameters"]["alpha"] == 0.7 and prov["hyperparameters"]["gamma"] == 0.99
-    # The world it was trained in, so a table played elsewhere can say so.
-    assert prov["world"] == {"profile": "paper", "perception": "omniscient", "ignitions": "staged",
+    # The world it was trained in, so a table played elsewhere can say so: by default the kernel's fire-era
+    # world that `finetune` plays, seen by line of sight, with the lessons' own fires.
+    assert prov["world"] == {"profile": "fire-era", "perception": "los", "ignitions": "staged",
                              "simulator": "sim_lite"}
-    assert table.world_profile == "paper"
+    assert table.world_profile == "fire-era"
+
+
+def test_train_profile_chooses_the_named_world_and_a_table_played_elsewhere_warns(tmp_path, capsys, caplog):
+    out = tmp_path / "q.npz"
+    assert cli.main(["train", "--lessons", "1", "--out", str(out), "--profile", "paper", "--perception",
+                     "omniscient", *SHORT]) == 0
+    table = QTable.load(out)
+    assert table.provenance["world"]["profile"] == "paper" and table.world_profile == "paper"
+    assert training.TrainingWorld.of_table(table) == training.TrainingWorld("paper", "omniscient", "staged")
+    capsys.readouterr()
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        assert cli.main(["evaluate", "--qtable", str(out), "--profile", "fire-era", "--scenarios", "heldout-3fires",
+                         "--seeds", "1", "--strategies", "random", "--quiet", "--json", "--checkpoint",
+                         str(tmp_path / "ev.jsonl")]) == 0
+    assert "trained in profile 'paper' but is played in 'fire-era'" in caplog.text
+    assert cli.main(["train", "--lessons", "1", "--out", str(out), "--profile", "kobe", *SHORT]) == 2
+    assert "--profile" in capsys.readouterr().err
 
 
 def test_paper_defaults_give_the_papers_rates_and_a_flag_still_wins(tmp_path, capsys):
@@ -162,6 +181,8 @@ def test_resume_refuses_other_settings_and_a_missing_checkpoint(tmp_path, capsys
     assert cli.main([*argv, "--resume", "--gamma", "0.5"]) == 2
     err = capsys.readouterr().err
     assert "hyperparameters.gamma: checkpoint 0.99, now 0.5" in err and "Traceback" not in err
+    assert cli.main([*argv, "--resume", "--profile", "paper"]) == 2
+    assert "world.profile: checkpoint 'fire-era', now 'paper'" in capsys.readouterr().err
     assert not out.exists()
 
 
