@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, help="the fine-tuned table (state and CSV go beside it)")
     p.add_argument("--brigades", type=brigade_count, default="all",
                    help="number of fire brigades to connect, or 'all' (default)")
+    p.add_argument("--team", choices=("radio", "shared"), default="radio",
+                   help="as `connect --team`: radio (default), each brigade its own world and the kernel's radio; "
+                        "shared, one world in memory for the brigades of the process")
     p.add_argument("--seed", type=int, default=0, help="seed of the exploration RNG (default 0)")
     p.add_argument("--resume", action="store_true",
                    help="continue the interrupted run recorded beside --out (other options may be omitted)")
@@ -90,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
             settings = ft.settings_for(
                 map=args.map, scenario=str(args.scenario.resolve()) if args.scenario else None,
                 brigades=str(brigades), seed=args.seed, think_time_ms=args.think_time_ms,
-                timesteps=args.timesteps, qtable_in=args.qtable,
+                timesteps=args.timesteps, qtable_in=args.qtable, team=args.team,
             )
         if args.resume:
             recorded = ft.load_state(ft.state_path_for(out)).settings
@@ -111,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         run_root=(args.run_dir or out.with_name(out.name + ".runs")).resolve(),
         scenario=Path(recorded.scenario) if recorded.scenario else None,
         brigades="all" if recorded.brigades == "all" else int(recorded.brigades),
+        team=recorded.team,
         think_time_ms=recorded.think_time_ms,
         timesteps=recorded.timesteps,
         stall_timeout=args.stall_timeout,

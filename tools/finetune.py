@@ -165,6 +165,7 @@ class RunSettings:
     timesteps: int | None
     qtable_in: str  # absolute path of the starting table
     qtable_in_sha256: str
+    team: str = "radio"  # `agent.client.TEAM_MODES` (state files from before the option played radio)
 
     def differences(self, other: RunSettings) -> list[str]:
         return [f"{k}: state has {v!r}, now {getattr(other, k)!r}"
@@ -466,6 +467,7 @@ def _stamp_provenance(table: QTable, state: FinetuneState, episodes_done: int) -
         "map": Path(s.map).name,
         "scenario": Path(s.scenario).name if s.scenario else None,
         "brigades": s.brigades,
+        "team": s.team,
         "seed": s.seed,
         "episodes": episodes_done,
         "from_table": Path(s.qtable_in).name,
@@ -544,13 +546,14 @@ def _reload_committed(out: Path, state: FinetuneState) -> QTable:
 
 
 def settings_for(*, map: str, scenario: str | None, brigades: str, seed: int, think_time_ms: int | None,
-                 timesteps: int | None, qtable_in: Path) -> RunSettings:
+                 timesteps: int | None, qtable_in: Path, team: str = "radio") -> RunSettings:
     qtable_in = Path(qtable_in).resolve()
     if not qtable_in.is_file():
         raise FinetuneError(f"--qtable {qtable_in}: no such file")
     _load_table(qtable_in)  # a bad table is reported now, before any kernel starts
     return RunSettings(map=map, scenario=scenario, brigades=brigades, seed=seed, think_time_ms=think_time_ms,
-                       timesteps=timesteps, qtable_in=str(qtable_in), qtable_in_sha256=sha256_of(qtable_in))
+                       timesteps=timesteps, qtable_in=str(qtable_in), qtable_in_sha256=sha256_of(qtable_in),
+                       team=team)
 
 
 def learning_curve_png(path: Path, rows: Sequence[EpisodeRow], title: str) -> Path:
@@ -618,6 +621,7 @@ class LiveEpisode:
     run_root: Path
     scenario: Path | None = None
     brigades: int | str = "all"
+    team: str = "radio"  # agent.client.TEAM_MODES: each brigade its own world and the radio, or one shared world
     think_time_ms: int | None = None
     timesteps: int | None = None
     stall_timeout: float = 60.0
@@ -662,8 +666,9 @@ class LiveEpisode:
                 kwargs[name] = value
         try:
             with self.launch(self.rcrs_home, self.map, **kwargs) as kernel:
+                team = {"team_mode": self.team} if _accepts(self.run_brigades, "team_mode") else {}
                 summary = self.run_brigades(self.host, kernel.port, self.brigades, policy,
-                                            stall_timeout=self.stall_timeout)
+                                            stall_timeout=self.stall_timeout, **team)
                 if summary.connected > 0 and summary.exit_code == 0:
                     result = kernel.wait(timeout=self.run_timeout)
                 else:

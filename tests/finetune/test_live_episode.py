@@ -163,3 +163,19 @@ def test_live_evaluation_retries_a_run_with_decision_errors(tmp_path):
     contenders = le.parse_contenders([f"t={path}"], "adf")[:1]
     runs = le.run_live_evaluation([le.LiveScenario("test", "test")], contenders, [1], play)
     assert len(runner.calls) == 2 and len(runs) == 1  # the first run failed on its decision errors
+
+
+def test_the_team_mode_reaches_the_brigades_and_is_kept_on_resume(tmp_path):
+    start = QTable.zeros().save(tmp_path / "pre.npz")
+    settings = ft.settings_for(map="test", scenario=None, brigades="all", seed=3, think_time_ms=None,
+                               timesteps=None, qtable_in=start, team="shared")
+    out = tmp_path / "ft.npz"
+    runner = FakeRunner()
+    ft.run_finetune(ft.FinetuneRequest(out=out, episodes=1, settings=settings),
+                    _episode(tmp_path, FakeLauncher(), runner, team=settings.team))
+    assert runner.calls[0]["team_mode"] == "shared"
+    assert QTable.load(out).provenance["finetune"]["team"] == "shared"
+    recorded = ft.load_state(ft.state_path_for(out)).settings
+    assert recorded.team == "shared" and recorded == settings
+    assert ft.settings_for(map="test", scenario=None, brigades="all", seed=3, think_time_ms=None, timesteps=None,
+                           qtable_in=start).differences(recorded) == ["team: state has 'radio', now 'shared'"]
