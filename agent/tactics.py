@@ -283,6 +283,8 @@ class TacticalMap:
         #: result: both depend on the map alone, and patrolling brigades ask for the same ones again and again.
         #: Worlds that rebuild the map for the same city may share it.
         self.routes: dict[tuple[int, int], Any] = {}
+        #: `_stale_weights` before the mates' views are masked, for the (view, last_seen, time) it was made for.
+        self.stale_base: tuple[tuple[Any, ...], np.ndarray] | None = None
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
         """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
@@ -785,6 +787,12 @@ def _stale_weights(s: Situation) -> np.ndarray:
     """Per building: how much a look is worth now. Zero for buildings seen within REVISIT_STEPS, burnt out,
     or in view of a mate's position or patrol goal."""
     tm = s.map
+    key = (s.view, s.last_seen, s.time)  # the brigades of a shared team decide on the same view each step
+    hit = tm.stale_base
+    if hit is not None and hit[0][0] is s.view and hit[0][1] is s.last_seen and hit[0][2] == s.time:
+        weight = hit[1].copy()
+        _mask_mates_view(s, weight)
+        return weight
     seen = s.last_seen
     age = (s.time - seen).astype(np.float64)
     age[seen < 0] = STALE_CAP + REVISIT_STEPS
@@ -799,8 +807,8 @@ def _stale_weights(s: Situation) -> np.ndarray:
         st = tm.static
         near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
         weight[near] *= NEAR_FIRE_WEIGHT
-    weight[tm.not_inflammable] = 0.0
-    weight[fier == BURNT_OUT] = 0.0
+    weight[tm.not_inflammable | (fier == BURNT_OUT)] = 0.0
+    tm.stale_base = (key, weight.copy())
     _mask_mates_view(s, weight)
     return weight
 

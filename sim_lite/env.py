@@ -390,20 +390,23 @@ class FireEnv:
     def _perceive(self) -> None:
         """Fold this step's line-of-sight perception of every brigade into the team's beliefs."""
         sight, civ, b = self.sight, self.civilians, self.brigades
-        seen_b = np.zeros(self._n_buildings, dtype=bool)
-        seen_c = np.zeros(civ.n, dtype=bool)
-        # Civilians stand still unless they walk: then whom a position sees is kept for the episode.
-        civ_sight = self._civ_sight if self._walk is None else {}
-        for k in range(b.n):
-            key = (float(b.xy[k, 0]), float(b.xy[k, 1]))
-            seen_b[sight.buildings_seen(*key)] = True
-            if civ.n:
-                mask = civ_sight.get(key)
-                if mask is None:
-                    mask = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
-                seen_c |= mask
-        self.belief.observe(self.time, np.flatnonzero(seen_b), self._fier, self._temp, np.flatnonzero(seen_c),
-                            civ.xy, civ.building, civ.hp, civ.damage)
+        positions = list(map(tuple, b.xy.tolist()))
+        # The union of what each brigade sees; a building seen twice is folded in twice, to the same values.
+        parts = [sight.buildings_seen(x, y) for x, y in positions]
+        seen_b = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        seen_c = np.zeros(0, dtype=np.int64)
+        if civ.n:
+            # Civilians stand still unless they walk: then whom a position sees is kept for the episode.
+            civ_sight = self._civ_sight if self._walk is None else {}
+            mask = np.zeros(civ.n, dtype=bool)
+            for key in positions:
+                hit = civ_sight.get(key)
+                if hit is None:
+                    hit = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
+                mask |= hit
+            seen_c = np.flatnonzero(mask)
+        self.belief.observe(self.time, seen_b, self._fier, self._temp, seen_c, civ.xy, civ.building, civ.hp,
+                            civ.damage)
 
     def _view(self) -> FireView:
         if self.belief is not None:

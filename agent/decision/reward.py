@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.fireview import BURNT_OUT, HP_MAX, WATER_DAMAGE, FireView, on_fire
+from agent.fireview import BURNT_OUT, HEATING, HP_MAX, INFERNO, WATER_DAMAGE, FireView, on_fire
 
 WATER_DAMAGE_REWARD = -1.0
 FIERY_REWARD = -2.0
@@ -91,14 +91,16 @@ def step_reward(view: FireView, reading: RewardReading = PAPER_READING) -> Rewar
         w = _area_weights(view.static)
         water, fiery, burnt = (float(w[mask].sum()) for mask in (fier == WATER_DAMAGE, on_fire(fier),
                                                                   fier == BURNT_OUT))
-    else:
-        water, fiery, burnt = (int(np.count_nonzero(mask)) for mask in (fier == WATER_DAMAGE, on_fire(fier),
-                                                                        fier == BURNT_OUT))
+    else:  # one count of every code (0–8) instead of three masks: this runs every step of every episode
+        counts = np.bincount(fier, minlength=BURNT_OUT + 1)
+        water, fiery, burnt = int(counts[WATER_DAMAGE]), int(counts[HEATING:INFERNO + 1].sum()), int(counts[BURNT_OUT])
     # "+ 0.0" turns −0.0 (a zero count times a negative weight) into 0.0 for clean logs and JSON.
     water = WATER_DAMAGE_REWARD * water + 0.0
     fiery = FIERY_REWARD * fiery + 0.0
     burnt = BURNT_OUT_REWARD * burnt + 0.0
-    hp = np.clip(np.asarray(view.civilian_hp, dtype=np.float64), 0.0, HP_MAX)
+    hp = np.asarray(view.civilian_hp, dtype=np.float64)
+    if hp.size:  # clipped to 0..HP_MAX (np.minimum/np.maximum: np.clip's dispatch costs more than the work)
+        hp = np.minimum(np.maximum(hp, 0.0), float(HP_MAX))
     civilians = float((hp - HP_MAX).sum() / reading.civilian_hp_unit) + 0.0
     total = water + fiery + burnt + civilians
     return RewardParts(water, fiery, burnt, civilians, total)
