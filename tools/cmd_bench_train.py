@@ -11,10 +11,18 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 
 from agent.decision.strategies import make_strategy
 from tools import training
-from tools.cmd_train import add_training_flags, hyper_from, lessons_from, rule_from
+from tools.cmd_train import (
+    add_training_flags,
+    add_world_arguments,
+    hyper_from,
+    lessons_from,
+    rule_from,
+    world_from,
+)
 
 TARGET_SECONDS = 60.0
 
@@ -24,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lessons", default="1-6", help="lessons (default 1-6)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     add_training_flags(p)  # the same learning flags as `firebrigade train`, so the shipped command is benched
+    add_world_arguments(p)  # and the same world (default: the shipped recipe's)
 
 
 def _timed(fn):
@@ -34,14 +43,15 @@ def _timed(fn):
 
 def run(args: argparse.Namespace) -> int:
     lessons = lessons_from(args)
-    hyper, rule = hyper_from(args), rule_from(args)
-    result, wall, cpu = _timed(lambda: training.train_curriculum(lessons, seed=args.seed, hyper=hyper, rule=rule))
+    hyper, rule, world = hyper_from(args), rule_from(args), world_from(args)
+    result, wall, cpu = _timed(lambda: training.train_curriculum(lessons, seed=args.seed, hyper=hyper, rule=rule,
+                                                                 world=world))
     per_lesson = {r.spec.number: len(r.episodes) for r in result.lessons}
 
     def replay() -> int:
         played = 0
         for number in lessons:
-            maps = training.build_lesson(training.lesson_spec(number), args.seed)
+            maps = [replace(m, world=world) for m in training.build_lesson(training.lesson_spec(number), args.seed)]
             for e in range(per_lesson[number]):
                 training.play_episode(maps[e % len(maps)], make_strategy("adf"), e)
                 played += 1
@@ -51,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     out = {
         "lessons": lessons,
         "hyperparameters": hyper.to_json(),
+        "world": world.to_json(),
         "episodes": len(result.episodes),
         "train_wall_s": round(wall, 3),
         "train_cpu_s": round(cpu, 3),
@@ -65,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"bench train: lessons {args.lessons}, seed {args.seed}, {out['episodes']} episodes")
+    print(f"bench train: lessons {args.lessons}, seed {args.seed}, {out['episodes']} episodes, "
+          f"{world.profile} world ({world.perception}, {world.ignitions} fires)")
     print(f"  curriculum (SARSA)        wall {wall:7.2f} s   cpu {cpu:7.2f} s")
     print(f"  same episodes, adf only   wall {sim_wall:7.2f} s   cpu {sim_cpu:7.2f} s   ({played} episodes)")
     print(f"  learning / simulation cpu ratio {out['learning_overhead_ratio_cpu']}")
