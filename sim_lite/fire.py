@@ -375,21 +375,17 @@ def precompute(
 
 
 def fieryness_of(t, fuel, f0, watered, inflammable, t_ign) -> np.ndarray:
-    """Fieryness codes (§1.6), rules evaluated top to bottom; non-inflammable buildings are always 0."""
-    out = np.full(len(t), BURNT_OUT, dtype=np.int64)
-    out[fuel > 0] = SEVERE_DAMAGE
-    out[fuel >= FUEL_LOW * f0] = MODERATE_DAMAGE
-    out[fuel >= FUEL_HIGH * f0] = MINOR_DAMAGE
-    full = fuel == f0
-    out[full] = np.where(watered[full], WATER_DAMAGE, UNBURNT)
-    fire = (t >= t_ign) & (fuel > 0)
-    out[fire] = np.where(
-        fuel[fire] >= FUEL_HIGH * f0[fire],
-        HEATING,
-        np.where(fuel[fire] >= FUEL_LOW * f0[fire], CODE_BURNING, INFERNO),
-    )
-    out[~inflammable] = UNBURNT
-    return out
+    """Fieryness codes (§1.6), rules evaluated top to bottom; non-inflammable buildings are always 0.
+
+    The rules as nested choices (no masked assignments: the env asks for the codes every step)."""
+    high = fuel >= FUEL_HIGH * f0
+    low = fuel >= FUEL_LOW * f0
+    has_fuel = fuel > 0
+    out = np.where(high, MINOR_DAMAGE, np.where(low, MODERATE_DAMAGE, np.where(has_fuel, SEVERE_DAMAGE, BURNT_OUT)))
+    out = np.where(fuel == f0, np.where(watered, WATER_DAMAGE, UNBURNT), out)
+    burning = np.where(high, HEATING, np.where(low, CODE_BURNING, INFERNO))
+    out = np.where((t >= t_ign) & has_fuel, burning, out)
+    return np.where(inflammable, out, UNBURNT).astype(np.int64, copy=False)
 
 
 class FireModel:

@@ -304,3 +304,37 @@ def test_cache_keeps_a_bounded_number_of_entries(tmp_path, monkeypatch):
 def test_a_city_without_buildings_is_refused():
     with pytest.raises(ValueError, match="no buildings"):
         model(box_city([]))
+
+
+def _fieryness_rules_in_order(t, fuel, f0, watered, inflammable, t_ign) -> np.ndarray:
+    """SIMULATION.md §1.6 as written: each rule overwrites the ones before it."""
+    from sim_lite.fire import FUEL_HIGH, FUEL_LOW
+
+    out = np.full(len(t), 8, dtype=np.int64)
+    out[fuel > 0] = 7
+    out[fuel >= FUEL_LOW * f0] = 6
+    out[fuel >= FUEL_HIGH * f0] = 5
+    full = fuel == f0
+    out[full] = np.where(watered[full], 4, 0)
+    fire = (t >= t_ign) & (fuel > 0)
+    out[fire] = np.where(fuel[fire] >= FUEL_HIGH * f0[fire], 1, np.where(fuel[fire] >= FUEL_LOW * f0[fire], 2, 3))
+    out[~inflammable] = 0
+    return out
+
+
+def test_fieryness_codes_follow_the_rules_in_order_on_every_band_edge() -> None:
+    from sim_lite.fire import FUEL_HIGH, FUEL_LOW
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n = int(rng.integers(1, 40))
+        f0 = rng.choice([0.0, 1.0, 3.7, 100.0], n)
+        band = rng.integers(0, 6, n)  # full, empty, on each band edge, negative, anywhere
+        fuel = np.select([band == 0, band == 1, band == 2, band == 3, band == 4],
+                         [f0, 0.0 * f0, FUEL_HIGH * f0, FUEL_LOW * f0, -f0], rng.random(n) * f0)
+        t = rng.choice([0.0, 46.9, 47.0, 300.0], n)
+        t_ign = rng.choice([47.0, 23.5], n)
+        watered, inflammable = rng.random(n) < 0.5, rng.random(n) < 0.8
+        got = fieryness_of(t, fuel, f0, watered, inflammable, t_ign)
+        assert got.dtype == np.int64
+        assert np.array_equal(got, _fieryness_rules_in_order(t, fuel, f0, watered, inflammable, t_ign))
