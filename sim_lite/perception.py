@@ -163,23 +163,24 @@ class Edges:
         object.__setattr__(self, "length", np.hypot(self.dx, self.dy))
 
 
-def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, idx: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
+def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, idx: np.ndarray,
+               length: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Segments from (px, py) along (dx, dy) [S] against edges `idx` [K]: (t [S, K], hit [S, K]).
 
-    t is the fraction of the segment at which it meets the edge; hit holds where 0 < t ≤ 1 and the crossing
-    lies on the edge (its ends included), the kernel's test."""
+    t is the fraction of the segment at which it meets the edge (any value where there is no hit); hit holds
+    where 0 < t ≤ 1 and the crossing lies on the edge (its ends included), the kernel's test. `length`: the
+    segments' lengths, ``np.hypot(dx, dy)``, when the caller has them already."""
     ex = e.dx[idx]
     ey = e.dy[idx]
     cx = e.x1[idx] - px
     cy = e.y1[idx] - py
     dxs, dys = dx[:, None], dy[:, None]
     d = dxs * ey - dys * ex
-    scale = np.hypot(dx, dy)[:, None] * e.length[idx]
+    scale = (np.hypot(dx, dy) if length is None else length)[:, None] * e.length[idx]
     ok = np.abs(d) > _PARALLEL * np.maximum(scale, 1e-300)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (cx * ey - cy * ex) / d
-        u = (cx * dys - cy * dxs) / d
+    d[~ok] = 1.0  # parallel: no hit whatever t and u say (and no division by zero, so no errstate needed)
+    t = (cx * ey - cy * ex) / d
+    u = (cx * dys - cy * dxs) / d
     hit = ok & (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)
     return t, hit
 
@@ -195,6 +196,7 @@ class LineOfSight:
         angles = np.arange(self.config.ray_count) * (2.0 * np.pi / self.config.ray_count)
         self._ray_dx = np.sin(angles) * r
         self._ray_dy = np.cos(angles) * r
+        self._ray_len = np.hypot(self._ray_dx, self._ray_dy)  # once, not at every cast
         # Grid of r × r cells: edge k is listed in every cell its bounding box touches.
         self._cell = r
         lo_x = np.minimum(e.x1, e.x2)
@@ -239,7 +241,7 @@ class LineOfSight:
         idx = self._near(x, y)
         if idx.size == 0:
             return np.zeros(0, dtype=np.int64)
-        t, hit = _crossings(x, y, self._ray_dx, self._ray_dy, self.edges, idx)
+        t, hit = _crossings(x, y, self._ray_dx, self._ray_dy, self.edges, idx, self._ray_len)
         blocking = hit & self.edges.wall[idx][None, :]
         stop = np.where(blocking, t, np.inf).min(axis=1)  # per ray: the first wall, inf if none
         seen = (hit & (t <= stop[:, None])).any(axis=0)
