@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 PROFILE_NAMES = ("head", "fire-era", "paper")
 KERNEL_PROFILES = ("head", "fire-era")  # the ones the real kernel can run
-DEFAULT_PROFILE = "paper"  # sim_lite's default world (the training world of the shipped tables)
+DEFAULT_PROFILE = "paper"  # sim_lite's default world (the tables' training world before issue 12's retraining)
 #: Names from before the profiles were shared, and the profile each meant.
 OLD_NAMES = {"fire_era": "paper"}
 

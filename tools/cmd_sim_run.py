@@ -36,9 +36,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="steps (default: the map's kernel.timesteps, else 300)")
     p.add_argument("--brigades", type=int, help="number of fire brigades (default: the scenario's)")
     p.add_argument("--ignite", help="extra building id(s) lit before step 1, comma-separated")
-    p.add_argument("--profile", choices=(*PROFILE_NAMES, *OLD_NAMES), default=DEFAULT_PROFILE,
+    p.add_argument("--profile", choices=(*PROFILE_NAMES, *OLD_NAMES),
                    help="world profile, as `firebrigade kernel --profile`: civilians, random ignitions, score "
-                        "(default paper: fire hurts civilians; fire_era is paper's old name)")
+                        f"(default: the one a Q-table was trained in, else {DEFAULT_PROFILE}, where fire hurts "
+                        "civilians; fire_era is paper's old name)")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="what the brigades know: the kernel's line of sight (default) or the whole world")
     p.add_argument("--lambda", dest="lam", type=float,
@@ -56,7 +57,17 @@ def _strategy(args: argparse.Namespace):
         from agent.decision.policy import QPolicy
         from tools.cmd_evaluate import default_qtable
 
-        return QPolicy(load_qtable(args.qtable or default_qtable(), profile=args.profile))
+        table = load_qtable(args.qtable or default_qtable())
+        if args.profile is None:  # play a table in its own world unless told otherwise
+            trained = table.world_profile
+            args.profile = trained if trained in PROFILE_NAMES else DEFAULT_PROFILE
+        else:
+            from sim_lite.world_profile import check_played_in
+
+            check_played_in(table.world_profile, args.profile, f"Q-table {args.qtable or default_qtable()}")
+        return QPolicy(table)
+    if args.profile is None:
+        args.profile = DEFAULT_PROFILE
     try:
         return make_strategy(args.strategy, rng=np.random.default_rng(args.seed))
     except ValueError as exc:

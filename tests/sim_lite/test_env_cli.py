@@ -60,3 +60,19 @@ def test_bench_sim_json(maps_dir, capsys) -> None:
     assert los["total_s"] >= los["fire_s"] > 0
     assert t["test_episode_los_vs_omniscient"] == pytest.approx(los["total_s"] / ep["total_s"])
     assert t["test_episode_los_cpu_vs_omniscient"] == pytest.approx(los["cpu_s"] / ep["cpu_s"]) and los["cpu_s"] > 0
+
+
+def test_sim_run_plays_a_table_in_its_own_world_and_warns_when_told_another(maps_dir, capsys, caplog) -> None:
+    import json
+
+    argv = ["sim", "run", "--map", str(maps_dir / "test"), "--steps", "20", "--json"]
+    with caplog.at_level("WARNING"):
+        assert main(argv) == 0  # the shipped table, trained in the kernel's fire-era world
+    assert json.loads(capsys.readouterr().out)["profile"] == "fire-era"
+    assert "trained in profile" not in caplog.text
+    with caplog.at_level("WARNING"):
+        assert main([*argv, "--profile", "paper"]) == 0
+    assert json.loads(capsys.readouterr().out)["profile"] == "paper"
+    assert "trained in profile 'fire-era' but is played in 'paper'" in caplog.text
+    assert main([*argv, "--strategy", "adf"]) == 0  # a fixed rule: sim_lite's default world
+    assert json.loads(capsys.readouterr().out)["profile"] == "paper"
