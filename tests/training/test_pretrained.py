@@ -56,3 +56,16 @@ def test_pretrained_reevaluates_to_the_numbers_recorded_when_it_was_made(pretrai
     # `firebrigade train --seed <its seed> --check --out qtables/pretrained.npz`).
     spec = pretrained.provenance["check"]
     assert _check(pretrained, spec)["results"] == spec["results"]
+
+
+def test_evaluate_plays_a_table_in_its_own_world_unless_told_otherwise(pretrained):
+    import argparse
+
+    from tools.cmd_evaluate import world_for
+    from tools.training import TRAINING_WORLD
+
+    flags = argparse.Namespace(profile=None, perception=None)
+    assert world_for(flags, pretrained) == RECIPE_WORLD
+    assert world_for(argparse.Namespace(profile="paper", perception=None), pretrained) == \
+        TrainingWorld("paper", "los", "staged")
+    assert world_for(flags, None) == TRAINING_WORLD  # fixed rules only: sim_lite's default world
