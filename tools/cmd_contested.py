@@ -7,6 +7,9 @@ import argparse
 import json
 from pathlib import Path
 
+from agent.decision.actions import ACTIONS
+from agent.decision.qtable import QTable
+from agent.decision.reward import READINGS
 from sim_lite import benchmarks
 from tools import contested
 from tools.cli import UsageError
@@ -30,6 +33,8 @@ def add_headroom_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-states", type=int, default=20,
                    help="policy search: the most visited states tried (default 20)")
     p.add_argument("--sweeps", type=int, default=1, help="policy search: coordinate-ascent sweeps (default 1)")
+    p.add_argument("--metric", choices=contested.METRICS, default="legacy",
+                   help="what the figures and the search maximise: the legacy score (default) or √B")
     p.add_argument("--save", type=Path, metavar="NPZ",
                    help="write the policy found as a Q-table (greedy = the searched action of every state)")
 
@@ -41,7 +46,7 @@ def run_headroom(args: argparse.Namespace) -> int:
     try:
         h = contested.headroom(args.family, args.cases, maps_dir=args.maps or default_maps_dir(),
                                profile=args.profile, max_states=args.max_states, sweeps=args.sweeps,
-                               on_step=status.show)
+                               on_step=status.show, metric=args.metric)
     except (FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:
@@ -53,9 +58,12 @@ def run_headroom(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(h.to_json()))
         return 0
-    print(f"{h.family}, {h.n} tuning cases, legacy score: oracle over the fixed rules {h.oracle:.3f}, "
+    print(f"{h.family}, {h.n} tuning cases, {h.metric}: oracle over the fixed rules {h.oracle:.3f}, "
           f"best single rule {h.best_rule} {h.best_rule_mean:.3f}, per-state policy search {h.search_mean:.3f} "
           f"(from {h.search_start}, {h.search_evaluations} evaluations, {h.seconds:.0f} s)")
+    for what, m in (("oracle", h.oracle_margin), ("search", h.search_margin)):
+        lo, hi = m["ci95"]
+        print(f"  {what} − best rule, paired: {m['mean']:+.3f} [{lo:+.3f}, {hi:+.3f}]")
     for rule, m in h.rule_means.items():
         print(f"  {rule:32s} {m:.3f}")
     return 0
@@ -86,7 +94,14 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 def add_train_arguments(p: argparse.ArgumentParser) -> None:
     _common(p)
-    p.add_argument("--from", dest="start", type=Path, required=True, metavar="NPZ", help="table to start from")
+    p.add_argument("--from", dest="start", required=True, metavar="NPZ|zeros",
+                   help="table to start from, or 'zeros' for the seed's empty table (see --default-action, --reward)")
+    p.add_argument("--default-action", choices=ACTIONS, default=None,
+                   help="with --from zeros: the action of states never updated (default: the table's, "
+                        "extinguish_nearest_to_civilian)")
+    p.add_argument("--reward", choices=tuple(READINGS), default="paper",
+                   help="with --from zeros: the reward reading learnt with (default paper)")
+    p.add_argument("--training-cases", type=int, default=40, help="training cases per seed (default 40)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="S", help="training seeds (default 0 1)")
     p.add_argument("--episodes", type=int, default=150, help="episodes per seed (default 150)")
     p.add_argument("--out", type=Path, required=True, metavar="NPZ", help="where the selected table goes")
@@ -97,11 +112,20 @@ def run_train(args: argparse.Namespace) -> int:
 
     if args.cases < 1 or args.episodes < 1:
         raise UsageError("--cases and --episodes must be ≥ 1")
-    start = load_qtable(args.start)
+    if args.training_cases < 1:
+        raise UsageError("--training-cases must be ≥ 1")
+    if args.start == "zeros":
+        extra = {} if args.default_action is None else {"default_action": ACTIONS.index(args.default_action)}
+        start = QTable.zeros(reward=args.reward, **extra)
+    elif args.default_action is not None or args.reward != "paper":
+        raise UsageError("--default-action and --reward apply to --from zeros only (a table keeps its own)")
+    else:
+        start = load_qtable(Path(args.start))
     status = StatusLine(not args.quiet)
     try:
         best, runs = contested.train_and_select(
             start, args.family, args.seeds, episodes=args.episodes, tuning_cases=args.cases,
+            training_cases=args.training_cases,
             maps_dir=args.maps or default_maps_dir(), profile=args.profile,
             on_seed=lambda r: status.show(f"seed {r.seed}: tuning mean {r.tuning_mean:.3f} ({r.cpu_seconds:.0f} s CPU)",
                                           force=True))

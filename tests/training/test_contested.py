@@ -150,6 +150,9 @@ def test_headroom_and_calibrate_commands(maps_dir, tmp_path, capsys):
     # No state tried: the policy found is the constant start.
     assert h["search_mean"] == pytest.approx(h["rule_means"][h["search_start"]], abs=1e-6)
     assert (QTable.load(out).greedy_actions() == h["search_actions"]).all()
+    # Paired against the best rule: the oracle never loses to it, and the unchanged start is the best paper action.
+    assert h["oracle_margin"]["mean"] >= 0 and h["oracle_margin"]["n"] == 1
+    assert h["search_margin"]["mean"] == pytest.approx(h["search_mean"] - h["best_rule_mean"], abs=1e-6)
     assert main(["experiment", "contested-calibrate", "--family", "contested-test", "--cases", "1",
                  "--brigades", "1", "--maps", str(maps_dir), "--json"]) == 0
     c = json.loads(capsys.readouterr().out)
@@ -176,3 +179,46 @@ def test_perception_is_the_whole_world_unless_line_of_sight_is_asked():
     assert benchmarks.case_env(case).perception == "omniscient"  # the README's figures
     los = benchmarks.make_cases(SHORT_CITY, "tuning", 1, perception="los")[0]
     assert benchmarks.case_env(los).perception == "los"
+
+
+def test_the_town_family_is_a_larger_city_with_more_civilians_than_the_city_family():
+    town = benchmarks.make_cases("contested-town", "tuning", 2)
+    city = benchmarks.make_cases("contested-city", "tuning", 2)
+    fam = benchmarks.FAMILIES["contested-town"]
+    for case in town:
+        assert case.city.n_buildings >= 150  # a 5 × 5 block grid or larger: many buildings share the outcome
+        assert fam.civilians[0] <= len(case.civilians) <= fam.civilians[1]
+        assert len(case.brigade_roads) == fam.n_brigades
+    assert min(c.city.n_buildings for c in town) > max(c.city.n_buildings for c in city)
+
+
+def test_contested_train_from_an_empty_table_keeps_its_reading_and_default(tmp_path, capsys):
+    from agent.decision.qtable import QTable
+
+    out = tmp_path / "t.npz"
+    assert main(["experiment", "contested-train", "--family", "contested-city", "--from", "zeros",
+                 "--default-action", "extinguish_nearest_to_me", "--reward", "area-hp", "--seeds", "0",
+                 "--episodes", "1", "--cases", "1", "--training-cases", "1", "--out", str(out), "--json",
+                 "--quiet"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["selected_seed"] == 0
+    table = QTable.load(out)
+    assert table.reward == "area-hp" and table.actions[table.default_action] == "extinguish_nearest_to_me"
+    assert table.visits.sum() > 0
+    # The reading and default belong to a fresh table: asked of a saved one, they are one clear error.
+    assert main(["experiment", "contested-train", "--from", str(out), "--reward", "paper-hp",
+                 "--out", str(tmp_path / "u.npz")]) == 2
+    assert "--from zeros only" in capsys.readouterr().err
+
+
+def test_headroom_in_the_building_term(maps_dir, capsys):
+    assert main(["experiment", "contested-headroom", "--family", "contested-test", "--cases", "1",
+                 "--max-states", "0", "--metric", "sqrt_b", "--maps", str(maps_dir), "--json", "--quiet"]) == 0
+    h = json.loads(capsys.readouterr().out)
+    assert h["metric"] == "sqrt_b"
+    case = benchmarks.make_cases("contested-test", "tuning", 1, maps_dir=maps_dir)[0]
+    adf = benchmarks.building_term(benchmarks.run_case(case, make_strategy("adf")))
+    assert h["rule_means"]["adf"] == pytest.approx(adf, abs=1e-6)
+    assert all(0.0 <= v <= 1.0 for v in h["rule_means"].values())
+    with pytest.raises(ValueError, match="unknown metric"):
+        contested.case_metric(None, "rsl")
