@@ -284,6 +284,11 @@ def run(args: argparse.Namespace) -> int:
         complete = True
     except KeyboardInterrupt:
         progress.done()
+        if not saved and checkpoint.exists():  # the signal came between the checkpoint's rename and `saved`
+            try:
+                saved = [r.spec.number for r in ckpt.load(checkpoint, run_settings).done]
+            except ckpt.CheckpointError:
+                pass
         if saved:
             kept = f"finished lessons {','.join(map(str, saved))} saved in {checkpoint}; continue with the same " \
                    "options and --resume"
