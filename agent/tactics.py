@@ -587,8 +587,8 @@ def _claimed(s: Situation) -> np.ndarray:
 def _on_lookout(s: Situation) -> bool:
     """Is this brigade the team's lookout (rule 3)? Brigades free to fight are those not refilling; the
     lookout is the free one with the least water among those not shooting (ties: the highest id), as the
-    board shows them. Live, a refilling brigade cannot look (a refuge sees almost nothing), a shooting one
-    should not stop, and a lookout with a full tank left a big fire short of water."""
+    board shows them. A refilling brigade cannot look (a refuge sees almost nothing), a shooting one should
+    not stop, and a look needs no water while a big fire needs all there is."""
     if s.team_size < KEEP_LOOKOUT_FROM or not _lookout_wanted(s):
         return False
     free = [(b, st) for b, st in s.board.mates(s.me.id, s.time) if st.mode != "refill"]
