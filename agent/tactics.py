@@ -79,10 +79,10 @@ FLOOR_HEIGHT_M = 3.0
 NEAR_FIRE_WEIGHT = 4.0
 #: A free brigade below this share of a full tank tops up, if few mates are refilling.
 TOP_UP_BELOW = 0.6
-#: ... or, while no fire is known, below this many full shots, whichever is more. Small tanks run dry at the
-#: first big fire: live, test map seed 2, a 972 m² × 3-floor building took every tank of a team holding 44 of
-#: its 60 thousand litres, all four refilled at once, and two fires started unseen. Sakae's 140 000-litre
-#: tanks keep the 60 % level.
+#: ... or below this many full shots, whichever is more. Small tanks run dry at the first big fire: live, test
+#: map seed 2, a 972 m² × 3-floor building took every tank of a team holding 44 of its 60 thousand litres, all
+#: four refilled at once, and two fires started unseen. In sim_lite (30 seeds) this lifts the test map's mean
+#: √B from 0.914 to 0.936; Sakae's 140 000-litre tanks keep the 60 % level.
 TOP_UP_SHOTS = 4
 #: A refilling brigade holding this share of a full tank may be called out to an uncovered fire.
 CALL_OUT_AT = 0.4
@@ -656,9 +656,7 @@ def _called_out(s: Situation) -> int | None:
 
 def _should_top_up(s: Situation) -> bool:
     cfg = s.config
-    level = TOP_UP_BELOW * cfg.tank_maximum
-    if not s.view.has_fire:  # quiet: fill the tanks for the next fire (during a fight, stay near it)
-        level = max(level, TOP_UP_SHOTS * float(cfg.max_water_per_step))
+    level = max(TOP_UP_BELOW * cfg.tank_maximum, TOP_UP_SHOTS * float(cfg.max_water_per_step))
     if s.me.water >= min(level, cfg.tank_maximum) or not s.refill_places:
         return False
     refilling = sum(1 for _, st in s.board.mates(s.me.id, s.time) if st.mode == "refill")
