@@ -79,11 +79,6 @@ FLOOR_HEIGHT_M = 3.0
 NEAR_FIRE_WEIGHT = 4.0
 #: A free brigade below this share of a full tank tops up, if few mates are refilling.
 TOP_UP_BELOW = 0.6
-#: ... or below this many full shots, whichever is more. Small tanks run dry at the first big fire: live, test
-#: map seed 2, a 972 m² × 3-floor building took every tank of a team holding 44 of its 60 thousand litres, all
-#: four refilled at once, and two fires started unseen. In sim_lite (30 seeds) this lifts the test map's mean
-#: √B from 0.914 to 0.936; Sakae's 140 000-litre tanks keep the 60 % level.
-TOP_UP_SHOTS = 4
 #: A refilling brigade holding this share of a full tank may be called out to an uncovered fire.
 CALL_OUT_AT = 0.4
 #: Range margin (mm) for vantage areas, so rounding never leaves a brigade a hair out of range.
@@ -530,12 +525,11 @@ def decide(s: Situation) -> Command:
         return _fight(s, here, called)
 
     target = _choose_target(s)
-    lookout = target is not None and _on_lookout(s) and _claimed(s)[target]
-    if lookout:
+    if target is not None and _on_lookout(s) and _claimed(s)[target]:
         target = _choose_unclaimed(s)
     if target is None:
         mem.target = None
-        if not lookout and _should_top_up(s):  # a lookout needs no water: it looks
+        if _should_top_up(s):
             mem.refilling, mem.voluntary = True, True
             return _refill(s, here)
         return _patrol(s, here)
@@ -656,8 +650,7 @@ def _called_out(s: Situation) -> int | None:
 
 def _should_top_up(s: Situation) -> bool:
     cfg = s.config
-    level = max(TOP_UP_BELOW * cfg.tank_maximum, TOP_UP_SHOTS * float(cfg.max_water_per_step))
-    if s.me.water >= min(level, cfg.tank_maximum) or not s.refill_places:
+    if s.me.water >= TOP_UP_BELOW * cfg.tank_maximum or not s.refill_places:
         return False
     refilling = sum(1 for _, st in s.board.mates(s.me.id, s.time) if st.mode == "refill")
     return refilling < max(1, s.team_size // 3)

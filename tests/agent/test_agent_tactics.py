@@ -224,19 +224,6 @@ def test_a_free_brigade_tops_up_unless_a_mate_is_refilling_already():
     assert isinstance(a2, Move) and a2.reason.startswith("patrol") and not second.refilling
 
 
-def test_a_small_tank_tops_up_while_it_holds_fewer_than_a_few_full_shots():
-    """Live, test map seed 2: a big fire took every tank of a team holding 44 of its 60 thousand litres."""
-    w, ids = team_world(1)
-    tank, shot = w.config.fire.tank_maximum, w.config.fire.max_water_per_step
-    assert tactics.TOP_UP_BELOW * tank < tactics.TOP_UP_SHOTS * shot < tank  # the shots set the level here
-    below = tactics.TOP_UP_SHOTS * shot - 1000
-    for water, tops_up in ((below, True), (tactics.TOP_UP_SHOTS * shot, False)):
-        w, ids = team_world(1, water=water)
-        b = Brigade(ids[0], w, Target(None), ids)
-        a = b.decide(3)
-        assert b.refilling == tops_up and (a == Move((1, 2, 3, 200), reason="refill at 200")) == tops_up, a
-
-
 def test_strategy_choosing_a_non_building_is_never_sent_water():
     w = worlds.strip_world()
 
