@@ -525,7 +525,7 @@ def decide(s: Situation) -> Command:
         return _fight(s, here, called)
 
     target = _choose_target(s)
-    if target is not None and _on_lookout(s) and _claimed(s)[target]:
+    if target is not None and _claimed(s)[target] and _on_lookout(s):
         target = _choose_unclaimed(s)
     if target is None:
         mem.target = None
@@ -550,8 +550,8 @@ def _saturated(s: Situation, view: FireView) -> np.ndarray:
     if s.me.xy is None:
         return out
     claims: dict[int, list[tuple[float, int]]] = {}
-    for mate, st in s.board.mates(s.me.id, s.time):
-        if st.target is not None and st.mode in ("fight", "approach", "verify") and st.xy is not None:
+    for mate, st in _claiming(s):
+        if st.xy is not None:
             claims.setdefault(st.target, []).append((_dist(st.xy, view.static.building_xy[st.target]), mate))
     for b, cl in claims.items():
         if not on_fire(view.fieryness[b : b + 1])[0]:
@@ -569,12 +569,21 @@ def _needed(s: Situation, b: int) -> int:
     return s.map.brigades_needed(b, float(s.view.temperature[b]), s.team_size)
 
 
+#: The modes in which a mate's `Status.target` is a fire it has taken on.
+CLAIMING_MODES = ("fight", "approach", "verify")
+
+
+def _claiming(s: Situation) -> list[tuple[int, Status]]:
+    """Mates that say they fight, approach or verify a fire (their `target`)."""
+    return [(b, st) for b, st in s.board.mates(s.me.id, s.time)
+            if st.target is not None and st.mode in CLAIMING_MODES]
+
+
 def _claimed(s: Situation) -> np.ndarray:
-    """Buildings some mate says it fights, approaches or verifies."""
+    """Buildings some mate claims."""
     out = np.zeros(s.view.static.n_buildings, dtype=bool)
-    for _, st in s.board.mates(s.me.id, s.time):
-        if st.target is not None and st.mode in ("fight", "approach", "verify"):
-            out[st.target] = True
+    for _, st in _claiming(s):
+        out[st.target] = True
     return out
 
 
@@ -583,7 +592,7 @@ def _on_lookout(s: Situation) -> bool:
     lookout is the free one with the least water among those not shooting (ties: the highest id), as the
     board shows them. A refilling brigade cannot look (a refuge sees almost nothing), a shooting one should
     not stop, and a look needs no water while a big fire needs all there is."""
-    if s.team_size < KEEP_LOOKOUT_FROM or not _lookout_wanted(s):
+    if s.team_size < KEEP_LOOKOUT_FROM:
         return False
     free = [(b, st) for b, st in s.board.mates(s.me.id, s.time) if st.mode != "refill"]
     if not free:
@@ -592,7 +601,9 @@ def _on_lookout(s: Situation) -> bool:
     if mine is not None and mine.time >= s.time - 1 and mine.mode == "fight":
         return False
     me = (s.me.water, -s.me.id)
-    return all(st.mode == "fight" or (st.water, -b) > me for b, st in free)
+    if not all(st.mode == "fight" or (st.water, -b) > me for b, st in free):
+        return False
+    return _lookout_wanted(s)  # last: it scans every building
 
 
 def _lookout_wanted(s: Situation) -> bool:
@@ -613,20 +624,20 @@ def _choose_target(s: Situation) -> int | None:
     saturated = _saturated(s, view)
     if not saturated[target]:
         return target
-    fier = view.fieryness.copy()
-    fier[saturated] = UNBURNT
-    if not on_fire(fier).any():
-        return None
-    return s.chooser.choose(replace(view, fieryness=fier))
+    return _choose_without(s, view, saturated)
 
 
 def _choose_unclaimed(s: Situation) -> int | None:
     """The lookout's fight: the strategy's choice among the fires no mate claims (fixed rules), else none."""
     if not s.chooser.rechoose:
         return None
-    view = s.map.without_hopeless(s.view)
+    return _choose_without(s, s.map.without_hopeless(s.view), _claimed(s))
+
+
+def _choose_without(s: Situation, view: FireView, masked: np.ndarray) -> int | None:
+    """The strategy asked again with the `masked` fires hidden; None when no fire is left."""
     fier = view.fieryness.copy()
-    fier[_claimed(s)] = UNBURNT
+    fier[masked] = UNBURNT
     if not on_fire(fier).any():
         return None
     return s.chooser.choose(replace(view, fieryness=fier))
