@@ -14,7 +14,19 @@ case of a family is a city with
   rule keeps only 40–80 % of the building term √B (it loses 20–60 %).
 
 Generated cities (`kind == "generated"`) are new per case; real maps (`test`, `sakae`) keep the city and draw
-the placement per case. Cases come in two disjoint splits drawn from different seed namespaces: ``tuning``
+the placement per case.
+
+**contested-kinds** (`kind == "kinds"`, `KindsLayout`) is built from the decision features instead: one fixed
+city (all wood, 1 floor, with 2-floor districts that two brigades hold only if both fight them at once: the
+centre and four zones around it, each holding civilians), no random ignitions, and two kinds of case drawn
+½/½. *centre*: a 2-floor fire at the centre and a 1-floor fire nearer to the civilians but beyond the
+civilian-distance feature's far edge (state: distance from civilian HIGH), so *nearest to civilian* sends a
+brigade to the small fire and the big one escapes. *civilians*: a 2-floor fire next to civilians (distance
+from civilian MEDIUM) and a 1-floor fire nearer the centre, so *nearest to centre* and *nearest to me* split
+the brigades and the fire by the civilians escapes. The best rule differs by kind, and the state tells the
+kinds apart, so the best policy (`nearest to civilian` where a fire is near civilians, `nearest to centre`
+elsewhere) beats every single rule; only positions within the template, the small fire's delay and the fire
+noise change between cases. Cases come in two disjoint splits drawn from different seed namespaces: ``tuning``
 (for calibration, headroom, policy search and choosing a shipped table) and ``heldout`` (for the reported
 results). Everything is reproducible from (family, split, case index).
 """
@@ -29,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from agent.fireview import FireConfig
-from sim_lite.city import BUILDING, City
+from sim_lite.city import BUILDING, REFUGE, City
 from sim_lite.env import PROFILES as ENV_PROFILES
 from sim_lite.env import EpisodeResult, FireEnv, read_map_config, run_episode
 from sim_lite.fire import cached_fire_model
@@ -53,6 +65,26 @@ DEFAULT_PERCEPTION = "omniscient"
 
 
 @dataclass(frozen=True)
+class KindsLayout:
+    """The fixed city and the two kinds of case of a `kind == "kinds"` family. Distances are fractions of the
+    city's extent (bounding-box diagonal of the building centres), as the decision features measure them."""
+
+    blocks: tuple[int, int] = (5, 4)
+    city_seed: int = 1
+    centre_r: float = 0.10  # 2-floor district around the centre
+    zone_d: float = 0.20  # the four 2-floor civilian zones sit this far from the centre, along the diagonals
+    zone_r: float = 0.08
+    civilians_per_zone: int = 2  # in the zone's outer half, one per building
+    far_from_civilians: float = 0.12  # the centre kind's fires start beyond this (the feature's far edge is 0.10)
+    small_fire_at: tuple[int, int] = (0, 3)  # the 1-floor fire's ignition step, inclusive
+    refuge_d: float = 0.25  # the refuge is the building nearest this distance from the centre
+    start_roads: int = 6  # brigades start on roads among this many nearest the centre
+
+
+KINDS = ("centre", "civilians")
+
+
+@dataclass(frozen=True)
 class ContestedFamily:
     name: str
     kind: str  # "generated" (a new city per case) or "map" (an RCRS map directory named `map_name`)
@@ -65,6 +97,8 @@ class ContestedFamily:
     blocks: tuple[tuple[int, int], ...] = ((3, 3),)  # generated cities: block grids, one drawn per case
     map_name: str = ""
     steps: int = 300
+    layout: KindsLayout | None = None  # kind == "kinds" only
+    random_ignitions: bool = True  # at the world profile's rate; off where only the staged fires should decide
 
 
 @dataclass(eq=False)
@@ -82,6 +116,7 @@ class ContestedCase:
     steps: int
     profile: str
     perception: str = DEFAULT_PERCEPTION
+    situation: str = ""  # kind == "kinds": which kind of case (`KINDS`)
 
 
 def generated_city_options(blocks: tuple[int, int]) -> CityOptions:
@@ -101,6 +136,8 @@ FAMILIES: dict[str, ContestedFamily] = {
                         wave_gap=10, map_name="test"),
         ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
                         fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
+        ContestedFamily("contested-kinds", "kinds", n_brigades=2, civilians=(8, 8), waves=1, fires_per_wave=(2, 2),
+                        wave_gap=0, steps=200, layout=KindsLayout(), random_ignitions=False),
     )
 }
 
@@ -169,6 +206,88 @@ def draw_placement(fam: ContestedFamily, city: City, rng: np.random.Generator,
     return tuple(civilians), tuple(int(r) for r in roads), ignite_at
 
 
+@dataclass(frozen=True, eq=False)
+class KindsCity:
+    """A `KindsLayout`'s city and the distances its placement draws from (fractions of the extent)."""
+
+    city: City
+    from_centre: np.ndarray  # [N]
+    from_zone: np.ndarray  # [N, 4]
+    centre: np.ndarray  # [2] mm
+
+
+_KINDS_CITIES: dict[KindsLayout, KindsCity] = {}
+
+
+def kinds_city(layout: KindsLayout) -> KindsCity:
+    """The layout's fixed city (built once; cases share it and never change it)."""
+    if layout in _KINDS_CITIES:
+        return _KINDS_CITIES[layout]
+    options = CityOptions(blocks=layout.blocks, lots_per_block=3, rows_per_block=2, floors=(1,), floor_probs=(1.0,),
+                          materials=(0,), material_probs=(1.0,), n_refuges=0, n_hydrants=2, n_fires=0,
+                          n_civilians=0, n_brigades=0)
+    city = generate_city(np.random.default_rng([7200, layout.city_seed]), options)
+    xy = city.building_xy
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    centre = (lo + hi) / 2.0
+    extent = float(np.hypot(*(hi - lo)))
+    from_centre = np.linalg.norm(xy - centre, axis=1) / extent
+    diagonal = (hi - lo) / extent
+    zones = np.array([centre + layout.zone_d * extent * diagonal * np.array(sign, dtype=np.float64)
+                      for sign in ((-1, -1), (1, -1), (-1, 1), (1, 1))])
+    from_zone = np.linalg.norm(xy[:, None, :] - zones[None, :, :], axis=2) / extent
+    city.floors[(from_centre < layout.centre_r) | (from_zone.min(axis=1) < layout.zone_r)] = 2
+    refuge = int(np.argmin(np.abs(from_centre - layout.refuge_d)))
+    city.building_urn[refuge] = REFUGE
+    city.scenario = replace(city.scenario, refuges=(int(city.building_ids[refuge]),))
+    city.name = f"contested-kinds-{layout.blocks[0]}x{layout.blocks[1]}-{layout.city_seed}"
+    out = KindsCity(city, from_centre, from_zone, centre)
+    _KINDS_CITIES[layout] = out
+    return out
+
+
+def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Generator, n_brigades: int
+                         ) -> tuple[str, tuple[int, ...], tuple[int, ...], dict[int, tuple[int, ...]]]:
+    """(kind, civilian buildings, brigade roads, staged ignitions) of one case of a kinds family."""
+    city, d, dz = kc.city, kc.from_centre, kc.from_zone
+    xy = city.building_xy
+    extent = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0))))
+    ordinary = np.flatnonzero(city.building_urn == BUILDING)
+    civilians: list[int] = []
+    for z in range(dz.shape[1]):
+        zone = ordinary[dz[ordinary, z] < layout.zone_r]
+        outer = zone[d[zone] >= np.median(d[zone])]
+        civilians += [int(b) for b in rng.choice(outer, size=min(layout.civilians_per_zone, outer.size),
+                                                  replace=False)]
+    to_civilian = np.min(np.linalg.norm(xy[:, None, :] - xy[civilians][None, :, :], axis=2), axis=1) / extent
+    free = ordinary[~np.isin(ordinary, civilians)]
+    one_floor = free[city.floors[free] == 1]
+    kind = KINDS[int(rng.integers(len(KINDS)))]
+    if kind == "centre":
+        # A decoy must exist: a 1-floor building beyond the far edge, yet nearer to a civilian than the big fire.
+        def decoys(b: int) -> np.ndarray:
+            return one_floor[(to_civilian[one_floor] > layout.far_from_civilians)
+                             & (to_civilian[one_floor] < to_civilian[b] - 0.005)]
+
+        bigs = [int(b) for b in free[(d[free] < layout.centre_r) & (to_civilian[free] > layout.far_from_civilians)]
+                if decoys(int(b)).size]
+        if not bigs:
+            raise ValueError(f"layout {layout} leaves no centre fire with a decoy; widen centre_r or move the zones")
+        big = int(rng.choice(bigs))
+        pool = decoys(big)
+        small = int(rng.choice(pool[np.argsort(to_civilian[pool], kind="stable")[:8]]))
+    else:
+        z = int(rng.integers(dz.shape[1]))
+        two_floor = free[(city.floors[free] == 2) & (dz[free, z] < layout.zone_r)]
+        big = int(rng.choice(two_floor[np.argsort(to_civilian[two_floor], kind="stable")[:2]]))
+        small = int(rng.choice(one_floor[np.argsort(d[one_floor], kind="stable")[:6]]))
+    at = int(rng.integers(layout.small_fire_at[0], layout.small_fire_at[1] + 1))
+    ignite_at = {0: (big, small)} if at == 0 else {0: (big,), at: (small,)}
+    near_centre = np.argsort(np.linalg.norm(city.road_xy - kc.centre, axis=1), kind="stable")[:layout.start_roads]
+    roads = tuple(int(rng.choice(near_centre)) for _ in range(n_brigades))
+    return kind, tuple(civilians), roads, ignite_at
+
+
 def make_cases(name: str | ContestedFamily, split: str, count: int, first: int = 0, *, maps_dir: Path | None = None,
                profile: str = DEFAULT_PROFILE, n_brigades: int | None = None,
                perception: str = DEFAULT_PERCEPTION) -> list[ContestedCase]:
@@ -183,7 +302,13 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
     out = []
     for k in range(first, first + count):
         rng = np.random.default_rng([SPLITS[split], tag, k])
-        if fam.kind == "generated":
+        situation = ""
+        if fam.kind == "kinds":
+            layout = fam.layout or KindsLayout()
+            city = kinds_city(layout).city
+            config, steps = FireConfig(), fam.steps
+            situation, civilians, roads, ignite_at = draw_kinds_placement(layout, kinds_city(layout), rng, brigades)
+        elif fam.kind == "generated":
             blocks = fam.blocks[int(rng.integers(len(fam.blocks)))]
             city = generate_city(rng, generated_city_options(blocks))
             city.name = f"{fam.name}-{split}-{k}"
@@ -195,10 +320,11 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
             city = _map_city(map_dir)
             cfg = read_map_config(map_dir)
             config, steps = cfg.fire_config, min(fam.steps, cfg.timesteps)
-        civilians, roads, ignite_at = draw_placement(fam, city, rng, brigades)
-        lam = PROFILE_LAMBDA[profile] * city.n_buildings
+        if fam.kind != "kinds":
+            civilians, roads, ignite_at = draw_placement(fam, city, rng, brigades)
+        lam = PROFILE_LAMBDA[profile] * city.n_buildings if fam.random_ignitions else 0.0
         out.append(ContestedCase(fam.name, split, k, int(rng.integers(0, 2**31 - 1)), city, civilians, roads,
-                                 ignite_at, config, lam, steps, profile, perception))
+                                 ignite_at, config, lam, steps, profile, perception, situation))
     return out
 
 
@@ -226,5 +352,5 @@ def building_term(result: EpisodeResult) -> float:
     return float(result.score["building_term"])
 
 
-__all__ = ["FAMILIES", "SPLITS", "ContestedCase", "ContestedFamily", "building_term", "case_env", "family",
-           "make_cases", "run_case"]
+__all__ = ["FAMILIES", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
+           "case_env", "family", "kinds_city", "make_cases", "run_case"]

@@ -35,6 +35,8 @@ def add_headroom_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sweeps", type=int, default=1, help="policy search: coordinate-ascent sweeps (default 1)")
     p.add_argument("--metric", choices=contested.METRICS, default="legacy",
                    help="what the figures and the search maximise: the legacy score (default) or √B")
+    p.add_argument("--min-case-share", type=float, default=0.0, metavar="F",
+                   help="policy search: only states visited in at least this share of the cases (default 0)")
     p.add_argument("--save", type=Path, metavar="NPZ",
                    help="write the policy found as a Q-table (greedy = the searched action of every state)")
 
@@ -42,11 +44,13 @@ def add_headroom_arguments(p: argparse.ArgumentParser) -> None:
 def run_headroom(args: argparse.Namespace) -> int:
     if args.cases < 1 or args.max_states < 0 or args.sweeps < 1:
         raise UsageError("--cases and --sweeps must be ≥ 1, --max-states ≥ 0")
+    if not 0.0 <= args.min_case_share <= 1.0:
+        raise UsageError(f"--min-case-share must lie in 0..1, got {args.min_case_share}")
     status = StatusLine(not args.quiet)
     try:
         h = contested.headroom(args.family, args.cases, maps_dir=args.maps or default_maps_dir(),
                                profile=args.profile, max_states=args.max_states, sweeps=args.sweeps,
-                               on_step=status.show, metric=args.metric)
+                               on_step=status.show, metric=args.metric, min_case_share=args.min_case_share)
     except (FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     finally:

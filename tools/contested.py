@@ -208,17 +208,30 @@ class Headroom:
         return {k: rounded(v) for k, v in self.__dict__.items()}
 
 
+def case_visits(policy_actions: np.ndarray, cases: Sequence[ContestedCase], envs: Sequence[Any],
+                metric: str = "legacy") -> tuple[np.ndarray, np.ndarray]:
+    """Scores of a table policy on each case, and in how many cases each state was visited [NUM_STATES]."""
+    scores, in_cases = [], np.zeros(NUM_STATES, dtype=np.int64)
+    for c, e in zip(cases, envs, strict=True):
+        probe = TablePolicy(policy_actions)
+        scores.append(case_metric(benchmarks.run_case(c, probe, e), metric))
+        in_cases += probe.visits > 0
+    return np.array(scores), in_cases
+
+
 def policy_search(cases: Sequence[ContestedCase], start: int, *, max_states: int = 20, sweeps: int = 1,
-                  on_step: Callable[[str], None] | None = None,
-                  metric: str = "legacy") -> tuple[np.ndarray, float, int]:
+                  on_step: Callable[[str], None] | None = None, metric: str = "legacy",
+                  min_case_share: float = 0.0) -> tuple[np.ndarray, float, int]:
     """Coordinate ascent over the states' actions on `cases`: start from the constant policy `start`; for the
-    `max_states` states visited most by it, in that order, try each other action and keep the best (strictly
-    better total). Returns (actions, mean score, evaluations)."""
+    `max_states` states visited in most cases by it (and in at least `min_case_share` of the cases: a state
+    seen in a few cases only would be fitted to their noise), in that order, try each other action and keep
+    the best (strictly better total). Returns (actions, mean score, evaluations)."""
     envs = [benchmarks.case_env(c) for c in cases]
     actions = np.full(NUM_STATES, int(start), dtype=np.int64)
-    probe = TablePolicy(actions)
-    best = score_policy(probe, cases, envs, metric).mean()
-    order = [int(s) for s in np.argsort(-probe.visits, kind="stable") if probe.visits[s] > 0][:max_states]
+    scores, in_cases = case_visits(actions, cases, envs, metric)
+    best = scores.mean()
+    floor = max(1, int(np.ceil(min_case_share * len(cases))))
+    order = [int(s) for s in np.argsort(-in_cases, kind="stable") if in_cases[s] >= floor][:max_states]
     evaluations = 1
     for sweep in range(sweeps):
         changed = False
@@ -280,7 +293,8 @@ def group_search(fit: Sequence[ContestedCase], check: Sequence[ContestedCase], s
 
 def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: int = 0, maps_dir: Path | None = None,
              profile: str = benchmarks.DEFAULT_PROFILE, max_states: int = 20, sweeps: int = 1,
-             on_step: Callable[[str], None] | None = None, metric: str = "legacy") -> Headroom:
+             on_step: Callable[[str], None] | None = None, metric: str = "legacy",
+             min_case_share: float = 0.0) -> Headroom:
     """The headroom figures on `cases` tuning cases, in `metric` (legacy score or √B)."""
     started = time.perf_counter()
     cs = benchmarks.make_cases(fam, "tuning", cases, first_seed, maps_dir=maps_dir, profile=profile)
@@ -293,7 +307,7 @@ def headroom(fam: str | benchmarks.ContestedFamily, cases: int, *, first_seed: i
     best_rule = max(FIXED_RULES, key=lambda r: scores[r].mean())
     start = max(range(NUM_ACTIONS), key=lambda a: scores[ACTIONS[a]].mean())
     actions, found, evals = policy_search(cs, start, max_states=max_states, sweeps=sweeps, on_step=on_step,
-                                          metric=metric)
+                                          metric=metric, min_case_share=min_case_share)
     found_scores = score_policy(TablePolicy(actions), cs, metric=metric)
     return Headroom(benchmarks.family(fam).name, len(cs), {r: float(scores[r].mean()) for r in FIXED_RULES},
                     float(matrix.max(0).mean()), best_rule, float(scores[best_rule].mean()), ACTIONS[start], found,

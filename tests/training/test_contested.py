@@ -222,3 +222,75 @@ def test_headroom_in_the_building_term(maps_dir, capsys):
     assert all(0.0 <= v <= 1.0 for v in h["rule_means"].values())
     with pytest.raises(ValueError, match="unknown metric"):
         contested.case_metric(None, "rsl")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# contested-kinds: a fixed city, two kinds of case that the civilian-distance feature tells apart.
+
+KINDS = benchmarks.FAMILIES["contested-kinds"]
+
+
+def _first_features(case: benchmarks.ContestedCase):
+    """The decision features of the first step in which something burns (the staged fires lit at reset)."""
+    from agent.decision.features import FeatureBins, analyse, features_of
+
+    short = dataclasses.replace(case, steps=6)
+    seen = []
+
+    class Probe:
+        name = "probe"
+
+        def choose(self, view, me):
+            f = features_of(analyse(view), FeatureBins.default())
+            if f is not None and not seen:
+                seen.append(f)
+            return None
+
+    benchmarks.run_case(short, Probe())
+    return seen[0]
+
+
+def test_kinds_cases_share_one_city_and_differ_only_in_the_template():
+    cases = benchmarks.make_cases(KINDS, "tuning", 12)
+    assert {c.situation for c in cases} == set(benchmarks.KINDS)
+    assert len({id(c.city) for c in cases}) == 1  # one fixed city
+    city = cases[0].city
+    assert set(np.unique(city.floors)) == {1, 2} and (city.code == 0).all()  # all wood, 2-floor districts
+    for c in cases:
+        assert c.random_lambda == 0.0  # only the staged fires decide
+        assert len(set(c.civilians)) == len(c.civilians) == 8
+        fires = [b for v in c.ignite_at.values() for b in v]
+        assert len(fires) == 2 and not set(fires) & set(c.civilians)
+        assert c.ignite_at.get(0)  # the big fire is lit at reset
+        big = c.ignite_at[0][0]
+        assert city.floors[big] == 2 and city.floors[fires[1]] == 1
+        assert len(c.brigade_roads) == KINDS.n_brigades
+    held = benchmarks.make_cases(KINDS, "heldout", 12)
+    assert not {_digest(c) for c in cases} & {_digest(c) for c in held}
+    assert [_digest(c) for c in benchmarks.make_cases(KINDS, "tuning", 12)] == [_digest(c) for c in cases]
+
+
+def test_the_civilian_distance_feature_tells_the_kinds_apart():
+    from agent.decision.features import HIGH
+
+    cases = benchmarks.make_cases(KINDS, "tuning", 8)
+    for c in cases:
+        f = _first_features(c)
+        if c.situation == "centre":
+            assert f.distance_from_civilian == HIGH
+        else:
+            assert f.distance_from_civilian < HIGH
+
+
+def test_min_case_share_tries_only_states_most_cases_visit():
+    short = dataclasses.replace(KINDS, steps=25)
+    cases = benchmarks.make_cases(short, "tuning", 4)
+    envs = [benchmarks.case_env(c) for c in cases]
+    start = np.full(NUM_STATES, 2, dtype=np.int64)
+    _, in_cases = contested.case_visits(start, cases, envs)
+    common = int((in_cases >= 2).sum())
+    assert 0 < common < int((in_cases > 0).sum())  # some states only one case visits
+    tried = set()
+    contested.policy_search(cases, 2, max_states=50, min_case_share=0.5,
+                            on_step=lambda msg: tried.add(int(msg.split("state ")[1].split()[0])))
+    assert tried == {int(s) for s in np.flatnonzero(in_cases >= 2)}
