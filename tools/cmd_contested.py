@@ -108,6 +108,11 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--training-cases", type=int, default=40, help="training cases per seed (default 40)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], metavar="S", help="training seeds (default 0 1)")
     p.add_argument("--episodes", type=int, default=150, help="episodes per seed (default 150)")
+    p.add_argument("--alpha", type=float, default=0.1, help="SARSA step size (default 0.1)")
+    p.add_argument("--epsilon", type=float, default=0.2, help="exploration at the first episode (default 0.2)")
+    p.add_argument("--epsilon-decay", type=float, default=0.99, help="ε factor per episode (default 0.99)")
+    p.add_argument("--average-early", action="store_true",
+                   help="decaying step size max(α, 1/n): the n-th update of an entry averages its first returns")
     p.add_argument("--out", type=Path, required=True, metavar="NPZ", help="where the selected table goes")
 
 
@@ -118,6 +123,8 @@ def run_train(args: argparse.Namespace) -> int:
         raise UsageError("--cases and --episodes must be ≥ 1")
     if args.training_cases < 1:
         raise UsageError("--training-cases must be ≥ 1")
+    if not (0.0 < args.alpha <= 1.0 and 0.0 <= args.epsilon <= 1.0 and 0.0 < args.epsilon_decay <= 1.0):
+        raise UsageError("--alpha and --epsilon-decay must lie in (0, 1], --epsilon in [0, 1]")
     if args.start == "zeros":
         extra = {} if args.default_action is None else {"default_action": ACTIONS.index(args.default_action)}
         start = QTable.zeros(reward=args.reward, **extra)
@@ -129,7 +136,8 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         best, runs = contested.train_and_select(
             start, args.family, args.seeds, episodes=args.episodes, tuning_cases=args.cases,
-            training_cases=args.training_cases,
+            training_cases=args.training_cases, alpha=args.alpha, epsilon=args.epsilon,
+            epsilon_decay=args.epsilon_decay, average_early=args.average_early,
             maps_dir=args.maps or default_maps_dir(), profile=args.profile,
             on_seed=lambda r: status.show(f"seed {r.seed}: tuning mean {r.tuning_mean:.3f} ({r.cpu_seconds:.0f} s CPU)",
                                           force=True))

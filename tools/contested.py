@@ -383,6 +383,7 @@ class TrainedTable:
 def train_and_select(start: QTable, fam: str | benchmarks.ContestedFamily, seeds: Sequence[int], *,
                      episodes: int = 150, training_cases: int = 40, tuning_cases: int = 12, alpha: float = 0.1,
                      gamma: float = 0.99, epsilon: float = 0.2, epsilon_decay: float = 0.99,
+                     average_early: bool = False,
                      maps_dir: Path | None = None, profile: str = benchmarks.DEFAULT_PROFILE,
                      on_seed: Callable[[TrainedTable], None] | None = None) -> tuple[TrainedTable, list[TrainedTable]]:
     """From `start` (copied), episode-consistent SARSA on the family's training cases, once per seed; the table
@@ -396,13 +397,14 @@ def train_and_select(start: QTable, fam: str | benchmarks.ContestedFamily, seeds
         table = start.copy()
         began = time.process_time()
         train_on_cases(table, train, episodes, alpha=alpha, gamma=gamma, epsilon=epsilon, seed=int(seed),
-                       epsilon_decay=epsilon_decay, consistent=True)
+                       epsilon_decay=epsilon_decay, consistent=True, average_early=average_early)
         cpu = time.process_time() - began
         mean = float(score_policy(QPolicy(table), tune, envs).mean())
         table.provenance = {
             "made_by": "firebrigade experiment contested-train", "benchmark": "contested", "family": name,
             "profile": profile, "seed": int(seed), "episodes": int(episodes), "training_cases": int(training_cases),
             "alpha": alpha, "gamma": gamma, "epsilon": epsilon, "epsilon_decay": epsilon_decay,
+            "step_size": "max(alpha, 1/n)" if average_early else "constant",
             "exploration": "once per state and episode", "tuning_cases": int(tuning_cases),
             "tuning_mean": round(mean, 6), "cpu_seconds": round(cpu, 1), "previous": start.provenance or None}
         run = TrainedTable(int(seed), table, mean, cpu)

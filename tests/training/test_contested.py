@@ -294,3 +294,22 @@ def test_min_case_share_tries_only_states_most_cases_visit():
     contested.policy_search(cases, 2, max_states=50, min_case_share=0.5,
                             on_step=lambda msg: tried.add(int(msg.split("state ")[1].split()[0])))
     assert tried == {int(s) for s in np.flatnonzero(in_cases >= 2)}
+
+
+def test_contested_train_records_its_step_size_and_exploration(tmp_path, capsys):
+    from agent.decision.qtable import QTable
+
+    out = tmp_path / "t.npz"
+    assert main(["experiment", "contested-train", "--family", "contested-city", "--from", "zeros", "--seeds", "3",
+                 "--episodes", "1", "--cases", "1", "--training-cases", "1", "--alpha", "0.3", "--epsilon", "0.5",
+                 "--epsilon-decay", "0.9", "--average-early", "--out", str(out), "--json", "--quiet"]) == 0
+    capsys.readouterr()
+    prov = QTable.load(out).provenance
+    assert (prov["alpha"], prov["epsilon"], prov["epsilon_decay"]) == (0.3, 0.5, 0.9)
+    assert prov["step_size"] == "max(alpha, 1/n)" and prov["seed"] == 3
+    for bad in (["--alpha", "0"], ["--epsilon", "1.5"], ["--epsilon-decay", "2"]):
+        assert main(["experiment", "contested-train", "--from", "zeros", "--out", str(tmp_path / "u.npz"),
+                     *bad]) == 2
+        err = capsys.readouterr().err
+        assert "--alpha" in err and "Traceback" not in err
+    assert not (tmp_path / "u.npz").exists()
