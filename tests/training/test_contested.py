@@ -313,3 +313,19 @@ def test_contested_train_records_its_step_size_and_exploration(tmp_path, capsys)
         err = capsys.readouterr().err
         assert "--alpha" in err and "Traceback" not in err
     assert not (tmp_path / "u.npz").exists()
+
+
+def test_the_shipped_kinds_table_guards_civilians_only_where_a_fire_is_near_them():
+    """qtables/contested-kinds.npz (SARSA on the family's training cases) plays *nearest to civilian* in the
+    states the civilians kind starts in, and another rule where every fire is far from civilians."""
+    from pathlib import Path
+
+    import qtables
+    from agent.decision.features import state_index
+    from agent.decision.qtable import QTable
+
+    table = QTable.load(Path(qtables.__file__).parent / "contested-kinds.npz")
+    assert table.provenance["family"] == "contested-kinds"
+    for c in benchmarks.make_cases(KINDS, "tuning", 8):
+        action = table.greedy(state_index(_first_features(c)))
+        assert (action == NEAREST_TO_CIVILIAN) == (c.situation == "civilians"), c.situation
