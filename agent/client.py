@@ -33,6 +33,7 @@ import numpy as np
 from agent.brigade import Brigade, Rest, to_message
 from agent.decision.reward import step_reward
 from agent.radio import Radio
+from agent.team import TEAM_MODES
 from agent.world import WorldModel
 from protocol import messages as m
 from protocol.errors import ProtocolError
@@ -45,8 +46,6 @@ AGENT_NAME = "firebrigade.agent"
 PROTOCOL_VERSION = 2
 READ_CHUNK = 1 << 16
 PROGRESS_EVERY = 50  # steps between progress lines (on_event)
-#: How the brigades of one run share knowledge: each its own world plus radio reports, or one world in memory.
-TEAM_MODES = ("radio", "shared")
 
 #: End reasons and the exit code each maps to (the CLI returns the worst one).
 EXIT_CODES: dict[str, int] = {

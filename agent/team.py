@@ -22,6 +22,10 @@ from agent import tactics
 from agent.decision import rules
 from agent.fireview import REFUGE_NO_REFILL_FIERYNESS, FireConfig
 
+#: How the brigades of a team share knowledge: each its own world plus radio reports, or one world in memory.
+#: Both worlds play both (`connect --team`, `FireEnv(team=...)`).
+TEAM_MODES = ("radio", "shared")
+
 
 def refill_threshold(strategy: Any, config: FireConfig) -> int:
     """The strategy's refill threshold (refill when water <= it), else `rules.refill_threshold`."""

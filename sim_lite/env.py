@@ -60,6 +60,7 @@ import numpy as np
 from agent.decision.reward import RewardParts, step_reward
 from agent.fireview import FireConfig, FireView, on_fire
 from agent.tactics import Command
+from agent.team import TEAM_MODES
 from sim_lite.brigades import MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
 from sim_lite.city import HYDRANT, REFUGE, City, Scenario
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
@@ -75,7 +76,7 @@ from sim_lite.perception import (
 from sim_lite.rcrs_cfg import read_cfgs
 from sim_lite.roads import road_graph
 from sim_lite.score import Score, Scorer
-from sim_lite.team import SharedTeam, tactical_map
+from sim_lite.team import RadioTeam, SharedTeam, tactical_map
 from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
@@ -155,6 +156,7 @@ class FireEnv:
         perception_config: PerceptionConfig | None = None,
         rng: np.random.Generator | None = None,
         scenario: Scenario | None = None,
+        team: str = "shared",
     ) -> None:
         """`profile`: the world (`sim_lite.world_profile`, the same object the kernel launcher reads): its
         civilian model, its random ignition rate unless `ignition` is given, its score (`score_name`).
@@ -169,12 +171,19 @@ class FireEnv:
         (default: seeded with 0, so every run is reproducible). `perception`: "los" or "omniscient" (module
         docstring); `perception_config`: the map's `perception.los.*` (default: the shipped maps' values).
         `scenario`: fires, civilians and brigade starts to use instead of `city.scenario` (the city itself is
-        never changed, so several envs can share it)."""
+        never changed, so several envs can share it). `team`: "shared" (one belief and one board, as `connect
+        --team shared`) or "radio" (one of each per brigade, mates heard a step late, as `connect --team
+        radio`; `sim_lite.team.RadioTeam`); radio needs line-of-sight perception."""
         self.world = get_profile(profile)  # ProfileError (a ValueError) names an unknown one
         if steps < 1:
             raise ValueError(f"steps must be ≥ 1, got {steps}")
         if perception not in PERCEPTION_MODES:
             raise ValueError(f"unknown perception {perception!r}; known: {', '.join(PERCEPTION_MODES)}")
+        if team not in TEAM_MODES:
+            raise ValueError(f"unknown team {team!r}; known: {', '.join(TEAM_MODES)}")
+        if team == "radio" and perception != "los":
+            raise ValueError("a radio team needs line-of-sight perception (perception='los')")
+        self.team_kind = team
         self.city = city
         self.static = city.map_static()
         self.profile = self.world.name
@@ -194,6 +203,8 @@ class FireEnv:
         self.perception_config = perception_config or PerceptionConfig()
         self.sight = line_of_sight(city, self.perception_config) if perception == "los" else None
         self.belief: TeamBelief | None = None
+        #: The building indices each brigade perceived in the last step (line of sight only).
+        self.sightings: list[np.ndarray] = []
         self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
         self._last_scheduled = max(self.ignite_at, default=0)
         self.graph = road_graph(city)
@@ -335,6 +346,8 @@ class FireEnv:
     def team(self, strategy: Any) -> SharedTeam:
         """The team's tactics for the episode just reset (`sim_lite.team`), playing `strategy`."""
         tmap = tactical_map(self.city, self.graph, self.perception_config, self.config)
+        if self.team_kind == "radio":
+            return RadioTeam(tmap, strategy, self.brigade_ids.tolist(), self.config, lambda: self.sightings)
         return SharedTeam(tmap, strategy, self.brigade_ids.tolist(), self.config)
 
     def _project_to_end(self, view: FireView) -> dict[str, Any]:
@@ -392,7 +405,7 @@ class FireEnv:
         sight, civ, b = self.sight, self.civilians, self.brigades
         positions = list(map(tuple, b.xy.tolist()))
         # The union of what each brigade sees; a building seen twice is folded in twice, to the same values.
-        parts = [sight.buildings_seen(x, y) for x, y in positions]
+        parts = self.sightings = [sight.buildings_seen(x, y) for x, y in positions]
         seen_b = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         seen_c = np.zeros(0, dtype=np.int64)
         if civ.n:

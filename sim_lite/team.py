@@ -21,7 +21,8 @@ KASense of t + 1 with the state at the end of t). Nothing is decided for a step 
 from __future__ import annotations
 
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -108,6 +109,91 @@ class SharedTeam:
                     map=self.map, view=view, last_seen=last_seen, time=view.time,
                     me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
                     memory=mem, board=self.board, chooser=self.choosers[k], refill_threshold=self.threshold,
+                    refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
+                )
+                return tactics.decide(situation)
+
+            out.append(team_rules.play(self.strategy, mem, step, xy, decide))
+        self.last = out
+        return list(out)
+
+
+class RadioTeam(SharedTeam):
+    """A radio team, as `connect --team radio` plays: each brigade decides on what it has seen itself and
+    what its mates said one step earlier (`agent.radio`), with one belief and one board per brigade.
+
+    Each step every brigade reports what it perceived that step and its status (position, water, mode,
+    target, patrol goal). The kernel hands an AKSpeak of step t to the mates in their KASense of t + 1, so a
+    mate's sighting arrives one step old and replaces only older knowledge (`WorldModel.merge_report`),
+    and the mates' statuses on a brigade's board are those of the step before. Nothing is said before
+    `kernel.agents.ignoreuntil`. The radio here is ideal: every report fits the channel and none is lost
+    (live, about 14 % were lost to noise on the test map).
+
+    `sightings()`: the building indices each brigade perceived in the step just run (`FireEnv.sightings`).
+    """
+
+    def __init__(self, tmap: tactics.TacticalMap, strategy: Any, brigade_ids: Sequence[int], config: FireConfig,
+                 sightings: Callable[[], Sequence[np.ndarray]]) -> None:
+        super().__init__(tmap, strategy, brigade_ids, config)
+        n, nb = len(self.ids), tmap.static.n_buildings
+        self._sightings = sightings
+        self.fieryness = np.zeros((n, nb), dtype=np.int64)
+        self.temperature = np.zeros((n, nb), dtype=np.float64)
+        self.last_seen = np.full((n, nb), -1, dtype=np.int64)
+        self.boards = [tactics.TeamBoard() for _ in self.ids]
+        self._said: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] | None = None  # last step's reports
+
+    def _hear(self) -> None:
+        """Fold the reports said last step into every mate's belief, where they are newer."""
+        if self._said is None:
+            return
+        for j, (time, idx, fier, temp) in enumerate(self._said):
+            for k in range(len(self.ids)):
+                if k == j:
+                    continue
+                newer = self.last_seen[k, idx] < time
+                b = idx[newer]
+                self.fieryness[k, b] = fier[newer]
+                self.temperature[k, b] = temp[newer]
+                self.last_seen[k, b] = time
+        for k, board in enumerate(self.boards):
+            for j, bid in enumerate(self.ids):
+                st = self.boards[j].status.get(bid) if j != k else None
+                if st is not None:
+                    board.post(bid, st)
+
+    def commands(self, view: FireView, areas: Sequence[int]) -> list[tactics.Command | None]:
+        step, t = view.time + 1, view.time
+        n = len(self.ids)
+        self._hear()
+        seen = self._sightings()
+        for k in range(n):
+            idx = seen[k]
+            self.fieryness[k, idx] = view.fieryness[idx]
+            self.temperature[k, idx] = view.temperature[idx]
+            self.last_seen[k, idx] = t
+        if step < IGNORE_UNTIL:
+            self._said = None
+            self.last = [None] * n
+            return list(self.last)
+        self._said = [(t, seen[k], view.fieryness[seen[k]].copy(), view.temperature[seen[k]].copy())
+                      for k in range(n)]
+        refuges_idx = self._refuge_idx
+        hydrants = self._hydrants
+        out: list[tactics.Command | None] = []
+        for k, bid in enumerate(self.ids):
+            xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
+            mem = self.memories[k]
+            own = replace(view, fieryness=self.fieryness[k].copy(), temperature=self.temperature[k].copy(),
+                          last_seen=self.last_seen[k].copy())
+            refuges = list(zip(self._refuge_ids, own.fieryness[refuges_idx].tolist(), strict=True))
+
+            def decide(k: int = k, bid: int = bid, xy: tuple[float, float] = xy, mem=mem, own=own,
+                       refuges=refuges) -> tactics.Command:
+                situation = tactics.Situation(
+                    map=self.map, view=own, last_seen=own.last_seen, time=t,
+                    me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
+                    memory=mem, board=self.boards[k], chooser=self.choosers[k], refill_threshold=self.threshold,
                     refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
                 )
                 return tactics.decide(situation)

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from agent.atomic import atomic_write
-from agent.client import TEAM_MODES
+from agent.team import TEAM_MODES
 from sim_lite.world_profile import KERNEL_PROFILES
 from tools import fidelity as fd
 from tools.cli import UsageError, load_qtable
@@ -63,8 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-dir", type=Path, help="with --rcrs-home: kernel run folders (default: a temp folder)")
     p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
     p.add_argument("--team", choices=TEAM_MODES, default="shared",
-                   help="the kernel's team: 'shared' (default) plays one belief and one blackboard for all brigades, "
-                        "the team sim_lite models; 'radio' gives each brigade its own model and the radio")
+                   help="the team in both worlds: 'shared' (default) plays one belief and one blackboard for all "
+                        "brigades; 'radio' gives each brigade its own and the radio (sim_lite's radio loses nothing)")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
     p.add_argument("--fixed-buildings", action="store_true",
@@ -208,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
                 if not args.json and seed % 5 == 0:
                     say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
                 env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
-                                 gis_seed=None if args.fixed_buildings else seed)
+                                 gis_seed=None if args.fixed_buildings else seed, team=args.team)
                 sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None

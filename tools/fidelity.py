@@ -102,7 +102,7 @@ def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> S
 
 
 def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los",
-            gis_seed: int | None = None):
+            gis_seed: int | None = None, team: str = "shared"):
     """The sim_lite env of a fidelity run (see the module docstring). With `gis_seed`, floors and building
     codes are drawn as the kernel's GIS draws them when the map's gis.cfg asks for it (the test map and Sakae
     do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own."""
@@ -123,7 +123,7 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
     lam = world.ignition_rate(cfg.random_lambda)
     return FireEnv(city, profile=world, fire_config=cfg.fire_config, params=params, steps=steps,
                    ignition=IgnitionParams(random_lambda=lam), early_termination=False, civilians_walk=True,
-                   collapse=True, perception=perception, perception_config=cfg.perception)
+                   collapse=True, perception=perception, perception_config=cfg.perception, team=team)
 
 
 def kernel_scenario_file(map_dir: Path, scenario: Path | None, workdir: Path) -> Path | None:

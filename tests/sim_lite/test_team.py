@@ -143,3 +143,111 @@ def test_the_same_situation_gives_the_same_command_through_agent_brigade_and_the
             assert live == sim, (area, water, fire)
             kinds[type(sim).__name__] = kinds.get(type(sim).__name__, 0) + 1
     assert {"Move", "Extinguish"} <= set(kinds), kinds  # patrols, approaches and shots were all compared
+
+
+# ----- the radio team (`FireEnv(team="radio")`, as `connect --team radio` plays)
+
+
+@pytest.fixture(scope="module")
+def fire_era_scenario():
+    """The fire-era test scenario the kernel launcher plays: 4 brigades, fires 254 and 905."""
+    from tools.kernel.scenario import read_scenario
+    from tools.kernel.scenarios import shipped_path
+
+    return read_scenario(shipped_path("test"))
+
+
+def fire_era_env(city, map_config, scenario, team: str, lam: float = 0.0, steps: int = 30) -> FireEnv:
+    return FireEnv(city, profile="fire-era", ignition=IgnitionParams(random_lambda=lam),
+                   perception_config=map_config.perception, scenario=scenario, team=team, steps=steps)
+
+
+def test_a_radio_brigade_hears_what_its_mates_saw_one_step_late(test_map, map_config, fire_era_scenario) -> None:
+    """Each brigade's belief holds its own sightings of this step, and its mates' of the step before, never
+    newer ones; a heard sighting never overwrites a newer one of its own."""
+    env = fire_era_env(test_map, map_config, fire_era_scenario, "radio")
+    view, _ = env.reset(seed=1)
+    team = env.team(make_strategy("extinguish_nearest_to_me"))
+    said_before: list[np.ndarray] | None = None
+    checked = 0
+    for _ in range(12):
+        team.commands(view, env.brigade_areas())
+        own = [np.asarray(s) for s in env.sightings]
+        t = view.time
+        for k in range(len(team.ids)):
+            assert (team.last_seen[k, own[k]] == t).all()
+            assert team.last_seen[k].max() <= t
+            speaking = said_before is not None and t >= 3  # reports are said from ignoreuntil (step 3) on
+            mates = [said_before[j] for j in range(len(team.ids)) if j != k] if speaking else []
+            for seen in mates:
+                fresh = np.setdiff1d(seen, own[k])
+                assert (team.last_seen[k, fresh] >= t - 1).all()
+                checked += fresh.size
+            # What only mates see now is not known yet: it is said with this step's commands.
+            mates_now = np.setdiff1d(np.concatenate([own[j] for j in range(len(team.ids)) if j != k]), own[k])
+            assert (team.last_seen[k, mates_now] < t).all()
+            # Knowledge no brigade could have: a building no one saw at t or t-1 is not dated t or t-1.
+            nobody = np.setdiff1d(np.arange(env.static.n_buildings),
+                                  np.concatenate(own + (said_before or [])))
+            dates = team.last_seen[k, nobody]
+            assert ((dates < t - 1) | (dates == NEVER_SEEN)).all()
+        said_before = own
+        view, *_ = env.step(team.last)
+    assert checked > 0
+
+
+def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(test_map, map_config, fire_era_scenario) -> None:
+    env = fire_era_env(test_map, map_config, fire_era_scenario, "radio")
+    view, _ = env.reset(seed=1)
+    team = env.team(make_strategy("extinguish_nearest_to_me"))
+    for _ in range(8):
+        team.commands(view, env.brigade_areas())
+        t = view.time
+        for k, board in enumerate(team.boards):
+            mates = [st for b, st in board.status.items() if b != team.ids[k]]
+            if t + 1 < 3:  # nothing is decided, so nothing said, before kernel.agents.ignoreuntil
+                assert board.status == {}
+            else:
+                assert board.status[team.ids[k]].time == t
+                assert len(mates) == (len(team.ids) - 1 if t + 1 > 3 else 0)
+                assert all(st.time == t - 1 for st in mates)
+        view, *_ = env.step(team.last)
+
+
+def test_on_the_test_scenario_the_radio_team_starts_blind_where_the_shared_team_does_not(
+        test_map, map_config, fire_era_scenario) -> None:
+    """The fault it models (live, kernel seeds 1 and 3): at the first step that counts, the brigades that
+    saw neither initial fire know no fire in a radio team, while a shared team knows both fires at once."""
+    assert set(fire_era_scenario.fires) == {254, 905}
+    first: dict[str, list] = {}
+    for kind in ("radio", "shared"):
+        env = fire_era_env(test_map, map_config, fire_era_scenario, kind, steps=10)
+        view, _ = env.reset(seed=1)
+        team = env.team(make_strategy("extinguish_nearest_to_me"))
+        while True:
+            cmds = team.commands(view, env.brigade_areas())
+            if any(c is not None for c in cmds):
+                break
+            view, *_ = env.step(cmds)
+        first[kind] = [getattr(c, "reason", "") for c in cmds]
+    assert any(r.startswith("patrol") for r in first["radio"])
+    assert not any(r.startswith("patrol") for r in first["shared"])
+
+
+def test_a_radio_episode_is_reproducible_and_plays_differently_from_a_shared_one(
+        test_map, map_config, fire_era_scenario) -> None:
+    def play(kind: str) -> tuple:
+        env = fire_era_env(test_map, map_config, fire_era_scenario, kind, lam=0.05, steps=80)
+        res = run_episode(env, make_strategy("extinguish_nearest_to_me"), seed=3, history=True)
+        return res.history, res.water_used
+
+    radio = play("radio")
+    assert play("radio") == radio
+    assert play("shared") != radio
+
+
+def test_a_radio_team_needs_line_of_sight_and_a_known_team(test_map) -> None:
+    with pytest.raises(ValueError, match="line-of-sight"):
+        FireEnv(test_map, team="radio", perception="omniscient")
+    with pytest.raises(ValueError, match="unknown team 'walkie'"):
+        FireEnv(test_map, team="walkie")
