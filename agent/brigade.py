@@ -117,10 +117,13 @@ class BrigadeStats:
 
 
 class Brigade:
-    """One fire brigade of ours. `team` is the (shared) ordered list of our brigades' ids."""
+    """One fire brigade of ours. `team` is the (shared) ordered list of our brigades' ids; `heard_late`: its
+    mates' news reaches it a step late, over the radio (`tactics.Situation.heard_late`)."""
 
-    def __init__(self, agent_id: int, world: WorldModel, strategy: Any, team: Sequence[int] | None = None):
+    def __init__(self, agent_id: int, world: WorldModel, strategy: Any, team: Sequence[int] | None = None,
+                 heard_late: bool = False):
         self.id = int(agent_id)
+        self.heard_late = bool(heard_late)
         self.world = world
         self.strategy = strategy
         self.team: Sequence[int] = team if team is not None else [self.id]
@@ -222,7 +225,7 @@ class Brigade:
             me=tactics.Me(self.id, position, w.xy_of(self.id), w.water_of(self.id)),
             memory=self.memory, board=self._board(time), chooser=team_rules.chooser(self.strategy, me_idx),
             refill_threshold=team_rules.refill_threshold(self.strategy, w.config.fire),
-            refill_places=self.refill_places(), team_size=len(team),
+            refill_places=self.refill_places(), team_size=len(team), heard_late=self.heard_late,
         )
         action = tactics.decide(situation)
         if isinstance(action, Extinguish) and not w.is_building(action.target):

@@ -527,8 +527,8 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
         result.agent_id = int(reply.agent_id)
         await conn.send(m.AKAcknowledge(request_id=request_id, agent_id=result.agent_id))
         say(f"request {request_id}: brigade {result.agent_id} connected")
-        brigade = Brigade(result.agent_id, world, policy, order)
         radio = Radio.for_world(result.agent_id, world) if team.mode == "radio" else None
+        brigade = Brigade(result.agent_id, world, policy, order, heard_late=radio is not None)
         if team.mode == "radio" and radio is None:
             say(f"brigade {result.agent_id}: the kernel config offers no radio channel; it plays on its own")
         results.append(result)

@@ -34,7 +34,10 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    sight covers the most *stale* buildings per step of travel (staleness squared, capped; next to a known
    fire it counts `NEAR_FIRE_WEIGHT` times), skipping what mates see or are heading to see. On the test map
    four brigades see every building again within 10 steps, half of them within 5. With everything seen
-   just now it stands at the lookout that sees most.
+   just now it stands at the lookout that sees most. A goal is kept against mates with higher ids heading
+   the same way: a radio mate learns of our goal a step late, and two brigades that picked the same lookout
+   would otherwise both drop it, and pick the same next one, step after step. A radio brigade that knows
+   no fire at its first decision waits a step for its mates' first reports instead of walking off.
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
 """
 
@@ -493,6 +496,8 @@ class Situation:
     refill_threshold: int
     refill_places: Sequence[int]  # area ids usable now (refuges that can refill, hydrants free for us)
     team_size: int = 1
+    #: Mates' sightings and statuses reach us a step late (a radio team); False when they share one board.
+    heard_late: bool = False
 
     @property
     def config(self) -> FireConfig:
@@ -755,12 +760,18 @@ def _patrol(s: Situation, here: int) -> Command:
     tm, mem = s.map, s.memory
     if tm.lookouts.size == 0:
         return _post(s, "rest", None, Rest("nothing to search"))
-    weight = _stale_weights(s)
+    if s.heard_late and mem.last_command is None:
+        # Live (test map, kernel seeds 1 and 3) the radio team's first patrol step led two brigades away from
+        # the big initial fire their mates reported a step later, and it burnt out.
+        return _post(s, "rest", None, Rest("first step: waiting for the mates' reports"))
     goal = tm.area_index(mem.goal)
-    if goal is not None and goal != here and weight[tm.sight.sees(goal)].sum() > 0:
-        path = _follow(s, here, goal)
-        if path is not None and len(path) > 1:
-            return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
+    if goal is not None and goal != here:
+        keep = _stale_weights(s, yield_to=lambda mate: mate < s.me.id)
+        if keep[tm.sight.sees(goal)].sum() > 0:
+            path = _follow(s, here, goal)
+            if path is not None and len(path) > 1:
+                return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
+    weight = _stale_weights(s)
     mem.goal = None
     value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
     station = not (value > 0).any()
@@ -820,9 +831,12 @@ def _coverage_weights(s: Situation) -> np.ndarray:
     return weight
 
 
-def _mask_mates_view(s: Situation, weight: np.ndarray) -> None:
+def _mask_mates_view(s: Situation, weight: np.ndarray, yield_to: Callable[[int], bool] | None = None) -> None:
+    """Zero what mates see from where they stand, and from where they head (only the mates we `yield_to`,
+    if given)."""
     tm = s.map
-    areas = [a for _, st in s.board.mates(s.me.id, s.time) for a in (st.goal, tm.area_index(st.area))
+    areas = [a for mate, st in s.board.mates(s.me.id, s.time)
+             for a in ((st.goal if yield_to is None or yield_to(mate) else None), tm.area_index(st.area))
              if a is not None]
     if len(areas) > 8:  # a big team: one gather
         weight[tm.sight.sees_any(areas)] = 0.0
@@ -831,15 +845,15 @@ def _mask_mates_view(s: Situation, weight: np.ndarray) -> None:
         weight[tm.sight.sees(a)] = 0.0
 
 
-def _stale_weights(s: Situation) -> np.ndarray:
+def _stale_weights(s: Situation, yield_to: Callable[[int], bool] | None = None) -> np.ndarray:
     """Per building: how much a look is worth now. Zero for buildings seen within REVISIT_STEPS, burnt out,
-    or in view of a mate's position or patrol goal."""
+    or in view of a mate's position or patrol goal (`_mask_mates_view`)."""
     tm = s.map
     key = (s.view, s.last_seen, s.time)  # the brigades of a shared team decide on the same view each step
     hit = tm.stale_base
     if hit is not None and hit[0][0] is s.view and hit[0][1] is s.last_seen and hit[0][2] == s.time:
         weight = hit[1].copy()
-        _mask_mates_view(s, weight)
+        _mask_mates_view(s, weight, yield_to)
         return weight
     seen = s.last_seen
     age = (s.time - seen).astype(np.float64)
@@ -857,7 +871,7 @@ def _stale_weights(s: Situation) -> np.ndarray:
         weight[near] *= NEAR_FIRE_WEIGHT
     weight[tm.not_inflammable | (fier == BURNT_OUT)] = 0.0
     tm.stale_base = (key, weight.copy())
-    _mask_mates_view(s, weight)
+    _mask_mates_view(s, weight, yield_to)
     return weight
 
 

@@ -195,6 +195,7 @@ class RadioTeam(SharedTeam):
                     me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
                     memory=mem, board=self.boards[k], chooser=self.choosers[k], refill_threshold=self.threshold,
                     refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
+                    heard_late=True,
                 )
                 return tactics.decide(situation)
 

@@ -470,3 +470,44 @@ def test_the_lookout_fights_a_fire_nobody_claims(traces_dir):
     hottest = tactics.Chooser(lambda v: int(np.argmax(np.where(v.fieryness == 1, v.temperature, -1))))
     a = tactics.decide(replace(s, view=view, chooser=hottest, team_size=4))
     assert isinstance(a, Move | Extinguish) and a.reason.endswith("939"), a
+
+
+def _no_fire(s: tactics.Situation) -> tactics.Situation:
+    """`s` with nothing burning, and a strategy that then chooses nothing."""
+    view = replace(s.view, fieryness=np.zeros_like(s.view.fieryness), temperature=np.zeros_like(s.view.temperature))
+    return replace(s, view=view, chooser=tactics.Chooser(lambda v: None))
+
+
+def test_a_radio_brigade_that_knows_no_fire_waits_its_first_step_for_its_mates_reports(traces_dir):
+    """Live (radio team, test map seeds 1 and 3) two brigades that saw no fire patrolled away on their first
+    step, their mates' reports of the big initial fire 254 came a step later, and it burnt out."""
+    s = _no_fire(_test_map_situation(traces_dir, [], 968))
+
+    def first(heard_late: bool, memory: tactics.Memory) -> tactics.Command:
+        return tactics.decide(replace(s, heard_late=heard_late, memory=memory, team_size=4))
+
+    a = first(True, tactics.Memory())
+    assert isinstance(a, Rest) and "waiting" in a.reason
+    assert isinstance(first(False, tactics.Memory()), Move)  # a shared team knows what its mates know
+    assert isinstance(first(True, tactics.Memory(last_command=a)), Move)  # once only
+
+
+def test_a_patrol_goal_is_kept_against_a_mate_with_a_higher_id_heading_there_and_left_to_a_lower_one(traces_dir):
+    """Radio mates learn each other's goals a step late: two brigades that picked the same lookout both
+    dropped it, and picked the same next one, step after step (sim_lite radio team, test map)."""
+    s = _no_fire(_test_map_situation(traces_dir, [], 968))
+    tm = s.map
+    first = tactics.decide(replace(s, memory=tactics.Memory()))
+    assert isinstance(first, Move) and first.reason.startswith("patrol")
+    goal = int(first.reason.split()[-1])
+
+    def again(mate: int) -> str:
+        board = tactics.TeamBoard()
+        board.post(mate, tactics.Status(s.time - 1, 968, s.me.xy, 15000, "patrol", None, tm.area_index(goal)))
+        memory = tactics.Memory(goal=goal, route=tuple(first.path), last_command=first)
+        a = tactics.decide(replace(s, board=board, memory=memory, team_size=2))
+        assert isinstance(a, Move), a
+        return a.reason
+
+    assert again(worlds.BRIGADE + 1) == f"patrol {goal}"
+    assert again(worlds.BRIGADE - 1) != f"patrol {goal}"

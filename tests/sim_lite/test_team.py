@@ -214,24 +214,28 @@ def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(test_map, m
         view, *_ = env.step(team.last)
 
 
-def test_on_the_test_scenario_the_radio_team_starts_blind_where_the_shared_team_does_not(
+def test_on_the_test_scenario_the_radio_team_starts_blind_waits_a_step_then_goes_to_the_fires(
         test_map, map_config, fire_era_scenario) -> None:
     """The fault it models (live, kernel seeds 1 and 3): at the first step that counts, the brigades that
-    saw neither initial fire know no fire in a radio team, while a shared team knows both fires at once."""
+    saw neither initial fire know no fire in a radio team, while a shared team knows both at once. They wait
+    for their mates' reports (`tactics`, rule 4) and, a step later, go for the fire they heard of."""
     assert set(fire_era_scenario.fires) == {254, 905}
-    first: dict[str, list] = {}
+    reasons: dict[str, list[list[str]]] = {}
     for kind in ("radio", "shared"):
         env = fire_era_env(test_map, map_config, fire_era_scenario, kind, steps=10)
         view, _ = env.reset(seed=1)
         team = env.team(make_strategy("extinguish_nearest_to_me"))
-        while True:
+        reasons[kind] = []
+        while len(reasons[kind]) < 2:
             cmds = team.commands(view, env.brigade_areas())
             if any(c is not None for c in cmds):
-                break
+                reasons[kind].append([c.reason for c in cmds])
             view, *_ = env.step(cmds)
-        first[kind] = [getattr(c, "reason", "") for c in cmds]
-    assert any(r.startswith("patrol") for r in first["radio"])
-    assert not any(r.startswith("patrol") for r in first["shared"])
+    first, second = reasons["radio"]
+    waited = [k for k, r in enumerate(first) if "waiting for the mates' reports" in r]
+    assert waited
+    assert all(second[k].split()[0] in ("approach", "verify", "fight") for k in waited), second  # heard
+    assert not any(r.startswith("patrol") or "waiting" in r for r in reasons["shared"][0])
 
 
 def test_a_radio_episode_is_reproducible_and_plays_differently_from_a_shared_one(
