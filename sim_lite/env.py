@@ -59,6 +59,7 @@ import numpy as np
 
 from agent.decision.reward import RewardParts, step_reward
 from agent.fireview import FireConfig, FireView, on_fire
+from agent.radio import team_channel
 from agent.tactics import Command
 from agent.team import TEAM_MODES
 from sim_lite.brigades import MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
@@ -73,10 +74,10 @@ from sim_lite.perception import (
     read_perception_config,
     round_to_precision,
 )
-from sim_lite.rcrs_cfg import read_cfgs
+from sim_lite.rcrs_cfg import read_cfg_included, read_cfgs
 from sim_lite.roads import road_graph
 from sim_lite.score import Score, Scorer
-from sim_lite.team import RadioTeam, SharedTeam, tactical_map
+from sim_lite.team import RadioNoise, RadioTeam, SharedTeam, tactical_map
 from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
@@ -131,6 +132,10 @@ class StepInfo:
         }
 
 
+#: Namespace of the radio noise's random stream (`FireEnv.reset`).
+RADIO_STREAM = 0x7AD10
+
+
 class FireEnv:
     """One city, N brigades, the scenario's civilians and fires; see the module docstring."""
 
@@ -157,6 +162,7 @@ class FireEnv:
         rng: np.random.Generator | None = None,
         scenario: Scenario | None = None,
         team: str = "shared",
+        radio_noise: RadioNoise | None = None,
     ) -> None:
         """`profile`: the world (`sim_lite.world_profile`, the same object the kernel launcher reads): its
         civilian model, its random ignition rate unless `ignition` is given, its score (`score_name`).
@@ -173,7 +179,8 @@ class FireEnv:
         `scenario`: fires, civilians and brigade starts to use instead of `city.scenario` (the city itself is
         never changed, so several envs can share it). `team`: "shared" (one belief and one board, as `connect
         --team shared`) or "radio" (one of each per brigade, mates heard a step late, as `connect --team
-        radio`; `sim_lite.team.RadioTeam`); radio needs line-of-sight perception."""
+        radio`; `sim_lite.team.RadioTeam`); radio needs line-of-sight perception. `radio_noise`: the radio
+        team's channel noise (`MapConfig.radio_noise`; default none)."""
         self.world = get_profile(profile)  # ProfileError (a ValueError) names an unknown one
         if steps < 1:
             raise ValueError(f"steps must be ≥ 1, got {steps}")
@@ -184,6 +191,7 @@ class FireEnv:
         if team == "radio" and perception != "los":
             raise ValueError("a radio team needs line-of-sight perception (perception='los')")
         self.team_kind = team
+        self.radio_noise = radio_noise or RadioNoise()
         self.city = city
         self.static = city.map_static()
         self.profile = self.world.name
@@ -238,8 +246,11 @@ class FireEnv:
     def reset(self, *, seed: int | None = None) -> tuple[FireView, dict[str, Any]]:
         if seed is not None:
             self._master = np.random.default_rng(seed)
-        fire_rng, civ_rng, ign_rng, place_rng = (np.random.default_rng(s) for s in self._master.integers(0, 2**63, 4))
+        seeds = self._master.integers(0, 2**63, 4)
+        fire_rng, civ_rng, ign_rng, place_rng = (np.random.default_rng(s) for s in seeds)
         self._civ_rng = civ_rng
+        # The radio's noise draws from a stream of its own, so the other streams stay as a shared team's.
+        self._radio_rng = np.random.default_rng([RADIO_STREAM, int(seeds[0])])
         self.time = 0
         if self.fire is not None and hasattr(self.fire, "reset"):
             # Same city: keep the model (and its per-map precomputation), restart its state and noise.
@@ -347,7 +358,8 @@ class FireEnv:
         """The team's tactics for the episode just reset (`sim_lite.team`), playing `strategy`."""
         tmap = tactical_map(self.city, self.graph, self.perception_config, self.config)
         if self.team_kind == "radio":
-            return RadioTeam(tmap, strategy, self.brigade_ids.tolist(), self.config, lambda: self.sightings)
+            return RadioTeam(tmap, strategy, self.brigade_ids.tolist(), self.config, lambda: self.sightings,
+                             noise=self.radio_noise, rng=self._radio_rng)
         return SharedTeam(tmap, strategy, self.brigade_ids.tolist(), self.config)
 
     def _project_to_end(self, view: FireView) -> dict[str, Any]:
@@ -565,6 +577,7 @@ class MapConfig:
     timesteps: int
     legacy_score: bool
     perception: PerceptionConfig = PerceptionConfig()
+    radio_noise: RadioNoise = RadioNoise()  # the radio team's channel (comms.cfg)
 
 
 def read_map_config(map_dir: str | Path) -> MapConfig:
@@ -589,7 +602,14 @@ def read_map_config(map_dir: str | Path) -> MapConfig:
         timesteps=int(num("kernel.timesteps", 300)),
         legacy_score="Legacy" in keys.get("score.function", ""),
         perception=read_perception_config(map_dir),
+        radio_noise=_radio_noise(read_cfg_included(cfg / "comms.cfg")),
     )
+
+
+def _radio_noise(comms: dict[str, str]) -> RadioNoise:
+    """The noise of the channel a radio team uses (`agent.radio.team_channel`, the live agent's choice)."""
+    channel = team_channel(comms)
+    return RadioNoise() if channel is None else RadioNoise.from_config(comms, channel.index)
 
 
 __all__ = ["FireEnv", "EpisodeResult", "run_episode", "read_map_config", "MapConfig", "StepInfo"]

@@ -13,13 +13,27 @@ def read_cfg(path: str | Path) -> dict[str, str]:
     twice keeps its last value, as the kernel's loader does. Append lines (`key +: value`) are not values
     of `key` and are skipped too.
     """
+    return _read(Path(path), follow=False, seen=frozenset())
+
+
+def read_cfg_included(path: str | Path) -> dict[str, str]:
+    """`read_cfg`, with each `!include FILE` line (relative to the including file's folder) read where it
+    stands, as the kernel's loader does; a file that includes itself on one chain is read once."""
+    return _read(Path(path), follow=True, seen=frozenset())
+
+
+def _read(path: Path, follow: bool, seen: frozenset[Path]) -> dict[str, str]:
     out: dict[str, str] = {}
-    path = Path(path)
-    if not path.is_file():
+    if not path.is_file() or path.resolve() in seen:
         return out
+    seen = seen | {path.resolve()}
     for raw in path.read_text(encoding="utf-8", errors="replace").splitlines():
         line = raw.split("#", 1)[0].strip()
-        if not line or line.startswith("!"):
+        if not line:
+            continue
+        if line.startswith("!"):
+            if follow and line.startswith("!include"):
+                out.update(_read(path.parent / line[len("!include"):].strip(), True, seen))
             continue
         cut = min((i for i in (line.find(":"), line.find("=")) if i >= 0), default=-1)
         if cut <= 0:

@@ -21,8 +21,8 @@ KASense of t + 1 with the state at the end of t). Nothing is decided for a step 
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable, Sequence
-from dataclasses import replace
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -118,6 +118,29 @@ class SharedTeam:
         return list(out)
 
 
+@dataclass(frozen=True)
+class RadioNoise:
+    """The team channel's noise (comms.channels.N.noise.*): input failure and output dropout probabilities."""
+
+    failure: float = 0.0
+    dropout: float = 0.0
+
+    @property
+    def loses(self) -> bool:
+        return self.failure > 0 or self.dropout > 0
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, str], channel: int) -> RadioNoise:
+        """The noise of radio `channel` from a comms config (keys as in the maps' comms*.cfg)."""
+        def p(kind: str, name: str) -> float:
+            base = f"comms.channels.{channel}.noise.{kind}.{name}"
+            if str(config.get(f"{base}.use", "no")).strip().lower() not in ("yes", "true"):
+                return 0.0
+            return float(config.get(f"{base}.p", 0.0))
+
+        return cls(failure=p("input", "failure"), dropout=p("output", "dropout"))
+
+
 class RadioTeam(SharedTeam):
     """A radio team, as `connect --team radio` plays: each brigade decides on what it has seen itself and
     what its mates said one step earlier (`agent.radio`), with one belief and one board per brigade.
@@ -126,16 +149,24 @@ class RadioTeam(SharedTeam):
     target, patrol goal). The kernel hands an AKSpeak of step t to the mates in their KASense of t + 1, so a
     mate's sighting arrives one step old and replaces only older knowledge (`WorldModel.merge_report`),
     and the mates' statuses on a brigade's board are those of the step before. Nothing is said before
-    `kernel.agents.ignoreuntil`. The radio here is ideal: every report fits the channel and none is lost
-    (live, about 14 % were lost to noise on the test map).
+    `kernel.agents.ignoreuntil`. Every report fits the channel (the test map's 1024 bytes a step leave 256 per
+    brigade, about 60 sightings); the channel's noise (`noise`, from the map's comms config) loses a report
+    for every mate with the input `failure` probability and empties it for one mate with the output `dropout`
+    probability (live on the test map 85.7 % of the reports were heard; 0.9 × 0.95 = 85.5 %).
 
-    `sightings()`: the building indices each brigade perceived in the step just run (`FireEnv.sightings`).
+    `sightings()`: the building indices each brigade perceived in the step just run (`FireEnv.sightings`);
+    `rng`: the noise's generator (needed when `noise` loses anything).
     """
 
     def __init__(self, tmap: tactics.TacticalMap, strategy: Any, brigade_ids: Sequence[int], config: FireConfig,
-                 sightings: Callable[[], Sequence[np.ndarray]]) -> None:
+                 sightings: Callable[[], Sequence[np.ndarray]], noise: RadioNoise | None = None,
+                 rng: np.random.Generator | None = None) -> None:
         super().__init__(tmap, strategy, brigade_ids, config)
         n, nb = len(self.ids), tmap.static.n_buildings
+        self.noise = noise or RadioNoise()
+        if self.noise.loses and rng is None:
+            raise ValueError("a noisy radio needs a random generator (rng)")
+        self._rng = rng
         self._sightings = sightings
         self.fieryness = np.zeros((n, nb), dtype=np.int64)
         self.temperature = np.zeros((n, nb), dtype=np.float64)
@@ -147,9 +178,11 @@ class RadioTeam(SharedTeam):
         """Fold the reports said last step into every mate's belief, where they are newer."""
         if self._said is None:
             return
+        n = len(self.ids)
+        heard = self._heard_by(n)
         for j, (time, idx, fier, temp) in enumerate(self._said):
-            for k in range(len(self.ids)):
-                if k == j:
+            for k in range(n):
+                if k == j or not heard[j, k]:
                     continue
                 newer = self.last_seen[k, idx] < time
                 b = idx[newer]
@@ -158,9 +191,19 @@ class RadioTeam(SharedTeam):
                 self.last_seen[k, b] = time
         for k, board in enumerate(self.boards):
             for j, bid in enumerate(self.ids):
-                st = self.boards[j].status.get(bid) if j != k else None
+                st = self.boards[j].status.get(bid) if j != k and heard[j, k] else None
                 if st is not None:
                     board.post(bid, st)
+
+    def _heard_by(self, n: int) -> np.ndarray:
+        """heard[j, k]: brigade k heard what j said last step (the channel's noise drew it so)."""
+        heard = np.ones((n, n), dtype=bool)
+        noise, rng = self.noise, self._rng
+        if not noise.loses or rng is None:
+            return heard
+        heard &= (rng.random(n) >= noise.failure)[:, None]  # lost on the way in: for every mate
+        heard &= rng.random((n, n)) >= noise.dropout  # emptied on the way out: for one mate
+        return heard
 
     def commands(self, view: FireView, areas: Sequence[int]) -> list[tactics.Command | None]:
         step, t = view.time + 1, view.time

@@ -123,7 +123,8 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
     lam = world.ignition_rate(cfg.random_lambda)
     return FireEnv(city, profile=world, fire_config=cfg.fire_config, params=params, steps=steps,
                    ignition=IgnitionParams(random_lambda=lam), early_termination=False, civilians_walk=True,
-                   collapse=True, perception=perception, perception_config=cfg.perception, team=team)
+                   collapse=True, perception=perception, perception_config=cfg.perception, team=team,
+                   radio_noise=cfg.radio_noise)
 
 
 def kernel_scenario_file(map_dir: Path, scenario: Path | None, workdir: Path) -> Path | None:

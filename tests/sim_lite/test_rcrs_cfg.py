@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sim_lite.rcrs_cfg import read_cfg, read_cfgs
+from sim_lite.rcrs_cfg import read_cfg, read_cfg_included, read_cfgs
 
 
 def test_syntax(tmp_path):
@@ -24,3 +24,21 @@ def test_real_test_map_config(maps_dir):
     cfg = maps_dir / "test" / "config"
     assert read_cfg(cfg / "resq-fire.cfg")["resq-fire.water_distance"] == "50000"
     assert read_cfg(cfg / "kernel.cfg")["kernel.agents.ignoreuntil"] == "3"
+
+
+def test_includes_are_read_where_they_stand(tmp_path):
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "inc.cfg").write_text("a: from-include\nb: from-include\n!include ../top.cfg\n")
+    (tmp_path / "top.cfg").write_text("a: before\n!include sub/inc.cfg\nb: after\n!include missing.cfg\n")
+    # The include overrides what stands before it; what follows overrides the include; a cycle is read once.
+    assert read_cfg_included(tmp_path / "top.cfg") == {"a": "from-include", "b": "after"}
+    assert read_cfg(tmp_path / "top.cfg") == {"a": "before", "b": "after"}
+
+
+def test_the_test_maps_radio_noise(maps_dir):
+    from sim_lite.env import read_map_config
+
+    comms = read_cfg_included(maps_dir / "test" / "config" / "comms.cfg")
+    assert comms["comms.channels.1.bandwidth"] == "1024"
+    noise = read_map_config(maps_dir / "test").radio_noise
+    assert (noise.failure, noise.dropout) == (0.1, 0.05)

@@ -255,3 +255,30 @@ def test_a_radio_team_needs_line_of_sight_and_a_known_team(test_map) -> None:
         FireEnv(test_map, team="radio", perception="omniscient")
     with pytest.raises(ValueError, match="unknown team 'walkie'"):
         FireEnv(test_map, team="walkie")
+
+
+def test_the_radio_channels_noise_loses_reports_for_all_mates_or_for_one(test_map, map_config, fire_era_scenario):
+    """Input failure loses a report for every mate, output dropout for one; the noise is drawn from the
+    episode's seed, so a noisy episode is reproducible."""
+    from sim_lite.team import RadioNoise
+
+    def play(noise: RadioNoise) -> tuple:
+        env = FireEnv(test_map, profile="fire-era", ignition=IgnitionParams(), perception_config=map_config.perception,
+                      scenario=fire_era_scenario, team="radio", radio_noise=noise, steps=12)
+        view, _ = env.reset(seed=2)
+        team = env.team(make_strategy("extinguish_nearest_to_me"))
+        mates_heard = 0
+        for _ in range(12):
+            team.commands(view, env.brigade_areas())
+            mates_heard += sum(len(b.status) - 1 for b in team.boards if b.status)
+            view, *_ = env.step(team.last)
+        return mates_heard, team.last_seen.tobytes()
+
+    n = len(fire_era_scenario.fire_brigades)
+    ideal = play(RadioNoise())
+    assert ideal[0] == (12 - 3) * n * (n - 1)  # every mate's status from the step after ignoreuntil on
+    assert play(RadioNoise(failure=1.0))[0] == 0
+    assert play(RadioNoise(dropout=1.0))[0] == 0
+    noisy = play(RadioNoise(failure=0.1, dropout=0.05))
+    assert 0 < noisy[0] < ideal[0]
+    assert play(RadioNoise(failure=0.1, dropout=0.05)) == noisy
