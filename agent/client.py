@@ -33,6 +33,7 @@ import numpy as np
 from agent.brigade import Brigade, Rest, to_message
 from agent.decision.reward import step_reward
 from agent.radio import Radio
+from agent.team import TEAM_MODES
 from agent.world import WorldModel
 from protocol import messages as m
 from protocol.errors import ProtocolError
@@ -45,8 +46,6 @@ AGENT_NAME = "firebrigade.agent"
 PROTOCOL_VERSION = 2
 READ_CHUNK = 1 << 16
 PROGRESS_EVERY = 50  # steps between progress lines (on_event)
-#: How the brigades of one run share knowledge: each its own world plus radio reports, or one world in memory.
-TEAM_MODES = ("radio", "shared")
 
 #: End reasons and the exit code each maps to (the CLI returns the worst one).
 EXIT_CODES: dict[str, int] = {
@@ -528,8 +527,8 @@ async def _connect_all(host: str, port: int, limit: int | None, team: _Team, pol
         result.agent_id = int(reply.agent_id)
         await conn.send(m.AKAcknowledge(request_id=request_id, agent_id=result.agent_id))
         say(f"request {request_id}: brigade {result.agent_id} connected")
-        brigade = Brigade(result.agent_id, world, policy, order)
         radio = Radio.for_world(result.agent_id, world) if team.mode == "radio" else None
+        brigade = Brigade(result.agent_id, world, policy, order, heard_late=radio is not None)
         if team.mode == "radio" and radio is None:
             say(f"brigade {result.agent_id}: the kernel config offers no radio channel; it plays on its own")
         results.append(result)
