@@ -67,7 +67,8 @@ DEFAULT_PERCEPTION = "omniscient"
 @dataclass(frozen=True)
 class KindsLayout:
     """The fixed city and the two kinds of case of a `kind == "kinds"` family. Distances are fractions of the
-    city's extent (bounding-box diagonal of the building centres), as the decision features measure them."""
+    bounding-box diagonal of the building *centres*, 0.94 of the features' extent (over building outlines) in
+    the default city: 0.12 here is 0.113 there, beyond the civilian-distance feature's far edge 0.10."""
 
     blocks: tuple[int, int] = (5, 4)
     city_seed: int = 1
@@ -75,7 +76,7 @@ class KindsLayout:
     zone_d: float = 0.20  # the four 2-floor civilian zones sit this far from the centre, along the diagonals
     zone_r: float = 0.08
     civilians_per_zone: int = 2  # in the zone's outer half, one per building
-    far_from_civilians: float = 0.12  # the centre kind's fires start beyond this (the feature's far edge is 0.10)
+    far_from_civilians: float = 0.12  # the centre kind's fires start beyond this (the feature's far edge: 0.10)
     small_fire_at: tuple[int, int] = (0, 3)  # the 1-floor fire's ignition step, inclusive
     refuge_d: float = 0.25  # the refuge is the building nearest this distance from the centre
     start_roads: int = 6  # brigades start on roads among this many nearest the centre
