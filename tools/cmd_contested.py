@@ -158,7 +158,63 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_expert_arguments(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("--expert", type=Path, help="the expert table (default: the shipped qtables/pretrained.npz)")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(range(10)), metavar="S",
+                   help="exploration seeds, one expert and one newbie run each (default 0–9)")
+    p.add_argument("--episodes", type=int, default=150, help="training episodes per run (default 150)")
+    p.add_argument("--every", type=int, default=25, help="episodes between checkpoints (default 25)")
+    p.add_argument("--training-cases", type=int, default=40, help="training cases (default 40)")
+
+
+def run_expert(args: argparse.Namespace) -> int:
+    from tools.cli import load_qtable
+    from tools.cmd_evaluate_benchmark import default_qtable
+
+    if min(args.cases, args.episodes, args.every, args.training_cases) < 1:
+        raise UsageError("--cases, --episodes, --every and --training-cases must be ≥ 1")
+    expert = load_qtable(args.expert or default_qtable())
+    status = StatusLine(not args.quiet)
+    try:
+        got = contested.expert_vs_newbie(
+            args.family, expert, args.seeds, episodes=args.episodes, every=args.every, check_cases=args.cases,
+            training_cases=args.training_cases, maps_dir=args.maps or default_maps_dir(), profile=args.profile,
+            on_seed=lambda r: status.show(f"seed {r.seed}: converged at {r.converged_at()}", force=True))
+    except (FileNotFoundError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        status.end()
+    rows = [r.to_json() for r in got]
+    faster = sum(1 for r in rows if _sooner(r["converged_at"]["expert"], r["converged_at"]["newbie"]))
+    slower = sum(1 for r in rows if _sooner(r["converged_at"]["newbie"], r["converged_at"]["expert"]))
+    if args.json:
+        print(json.dumps({"family": args.family, "seeds": rows, "expert_faster": faster, "expert_slower": slower}))
+        return 0
+    print("| seed | expert at 0 / final | expert converged | newbie at 0 / final | newbie converged |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        e, n = r["checkpoints"]["expert"], r["checkpoints"]["newbie"]
+        ce, cn = r["converged_at"]["expert"], r["converged_at"]["newbie"]
+        print(f"| {r['seed']} | {e[0][1]:.3f} / {e[-1][1]:.3f} | {_episode(ce)} | {n[0][1]:.3f} / {n[-1][1]:.3f} "
+              f"| {_episode(cn)} |")
+    print(f"expert sooner on {faster} of {len(rows)} seeds, later on {slower}")
+    return 0
+
+
+def _sooner(a: int | None, b: int | None) -> bool:
+    """Did a run converging at episode `a` converge sooner than one at `b` (None: not within the budget)?"""
+    return a is not None and (b is None or a < b)
+
+
+def _episode(at: int | None) -> str:
+    return "> budget" if at is None else str(at)
+
+
 def register(cli) -> None:
+    cli.command("experiment contested-expert-vs-newbie",
+                help="contested benchmark, seed Table 3: the lessons' table against an empty one learning a family",
+                add_arguments=add_expert_arguments, run=run_expert)
     cli.command("experiment contested-train",
                 help="contested benchmark: SARSA on its training cases per seed, the best on tuning cases kept",
                 add_arguments=add_train_arguments, run=run_train)

@@ -360,7 +360,9 @@ class EpisodeConsistentSarsa(Sarsa):
 
 def train_on_cases(table: QTable, cases: Sequence[ContestedCase], episodes: int, *, alpha: float, gamma: float,
                    epsilon: float, seed: int, epsilon_decay: float = 0.99, epsilon_floor: float = 0.02,
-                   average_early: bool = False, consistent: bool = False) -> QTable:
+                   average_early: bool = False, consistent: bool = False,
+                   after_episode: Callable[[int, QTable], None] | None = None) -> QTable:
+    """SARSA on `cases` in turn; `after_episode(episodes done, table)` after each (checkpoints)."""
     rng = np.random.default_rng([benchmarks.SPLITS["training"], seed])
     kind = EpisodeConsistentSarsa if consistent else Sarsa
     learner = kind(table, alpha, gamma, epsilon, rng, epsilon_floor, epsilon_decay, average_early=average_early)
@@ -369,7 +371,64 @@ def train_on_cases(table: QTable, cases: Sequence[ContestedCase], episodes: int,
         case = cases[e % len(cases)]
         env = envs.get(id(case)) or envs.setdefault(id(case), benchmarks.case_env(case))
         benchmarks.run_episode(env, QPolicy(table, learner=learner), int(rng.integers(0, 2**31 - 1)))
+        if after_episode is not None:
+            after_episode(e + 1, table)
     return table
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Seed Table 3 on the benchmark: does a table that already learnt the lessons (the expert) learn a family
+# faster than the seed's empty table (the newbie)? Same training cases, exploration seed and checkpoints.
+
+
+@dataclass
+class LearningCurves:
+    seed: int
+    checkpoints: dict[str, list[tuple[int, float]]]  # learner -> (episodes done, greedy mean on the check cases)
+
+    def converged_at(self) -> dict[str, int | None]:
+        """Per learner, `tools.experiments.checkpoint_of_convergence` against the better final score."""
+        from tools.experiments import checkpoint_of_convergence
+
+        target = max(cps[-1][1] for cps in self.checkpoints.values())
+        return {who: checkpoint_of_convergence(cps, target) for who, cps in self.checkpoints.items()}
+
+    def to_json(self) -> dict:
+        return {"seed": self.seed, "checkpoints": {k: [[e, round(g, 6)] for e, g in v]
+                                                   for k, v in self.checkpoints.items()},
+                "converged_at": self.converged_at()}
+
+
+def expert_vs_newbie(fam: str | benchmarks.ContestedFamily, expert: QTable, seeds: Sequence[int], *,
+                     episodes: int = 150, every: int = 25, check_cases: int = 10, training_cases: int = 40,
+                     alpha: float = 0.1, gamma: float = 0.99, epsilon: float = 0.2,
+                     maps_dir: Path | None = None, profile: str = benchmarks.DEFAULT_PROFILE,
+                     on_seed: Callable[[LearningCurves], None] | None = None) -> list[LearningCurves]:
+    """Per seed: the expert (a copy of `expert`) and the newbie (zeros, the expert's reward reading) learn the
+    family's training cases with the same exploration seed; every `every` episodes (and before the first)
+    the greedy table plays `check_cases` tuning cases. Convergence as in the lesson experiment."""
+    train = benchmarks.make_cases(fam, "training", training_cases, maps_dir=maps_dir, profile=profile)
+    check = benchmarks.make_cases(fam, "tuning", check_cases, maps_dir=maps_dir, profile=profile)
+    envs = [benchmarks.case_env(c) for c in check]
+    out = []
+    for seed in seeds:
+        curves: dict[str, list[tuple[int, float]]] = {}
+        for who, start in (("expert", expert), ("newbie", QTable.zeros(bins=expert.bins, reward=expert.reward))):
+            table = start.copy()
+            cps = [(0, float(score_policy(QPolicy(table), check, envs).mean()))]
+
+            def checkpoint(done: int, t: QTable, cps: list = cps) -> None:
+                if done % every == 0:
+                    cps.append((done, float(score_policy(QPolicy(t), check, envs).mean())))
+
+            train_on_cases(table, train, episodes, alpha=alpha, gamma=gamma, epsilon=epsilon, seed=int(seed),
+                           consistent=True, after_episode=checkpoint)
+            curves[who] = cps
+        result = LearningCurves(int(seed), curves)
+        out.append(result)
+        if on_seed is not None:
+            on_seed(result)
+    return out
 
 
 @dataclass

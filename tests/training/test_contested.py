@@ -329,3 +329,23 @@ def test_the_shipped_kinds_table_guards_civilians_only_where_a_fire_is_near_them
     for c in benchmarks.make_cases(KINDS, "tuning", 8):
         action = table.greedy(state_index(_first_features(c)))
         assert (action == NEAREST_TO_CIVILIAN) == (c.situation == "civilians"), c.situation
+
+
+def test_expert_vs_newbie_checkpoints_both_learners_on_the_same_cases(capsys):
+    from agent.decision.policy import QPolicy
+    from agent.decision.qtable import QTable
+    from tools.cmd_contested import _sooner
+
+    short = dataclasses.replace(KINDS, steps=30)
+    expert = QTable.zeros(default_action=2)  # plays nearest to centre everywhere: not the newbie's default
+    got = contested.expert_vs_newbie(short, expert, [0], episodes=2, every=1, check_cases=2, training_cases=1)
+    cps = got[0].checkpoints
+    assert [e for e, _ in cps["expert"]] == [e for e, _ in cps["newbie"]] == [0, 1, 2]
+    check = benchmarks.make_cases(short, "tuning", 2)
+    assert cps["expert"][0][1] == pytest.approx(contested.score_policy(QPolicy(expert), check).mean())
+    assert cps["newbie"][0][1] == pytest.approx(contested.score_policy(QPolicy(QTable.zeros()), check).mean())
+    assert expert.visits.sum() == 0  # the expert table itself is not trained, a copy is
+    assert set(got[0].to_json()["converged_at"]) == {"expert", "newbie"}
+    assert _sooner(0, None) and _sooner(25, 50) and not _sooner(None, 0) and not _sooner(50, 50)
+    assert main(["experiment", "contested-expert-vs-newbie", "--episodes", "0", "--json"]) == 2
+    assert "must be ≥ 1" in capsys.readouterr().err
