@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import struct
 
-from ._wire import check_int32, length_delimited, packed_int32, varint
+from ._wire import check_int32, length_delimited, packed_int32, read_varint, varint
 from .entities import ChangeSet, Edge, Entity, EntityChange, Point, Property
 from .errors import DecodeError, EncodeError
 from .urn import PROPERTY_BY_CODE, PROPERTY_TYPES, PropertyType, name_of
@@ -89,13 +89,89 @@ def decode_entities(entities) -> tuple[Entity, ...]:  # noqa: ANN001 - repeated 
     ])
 
 
+def _change_of(c) -> EntityChange:  # noqa: ANN001 - EntityChangeProto
+    eid = c.entityID
+    return _tnew(EntityChange, (c.urn, eid, decode_properties(c.properties, "change of entity", eid)))
+
+
 def decode_changeset(cs) -> ChangeSet:  # noqa: ANN001 - ChangeSetProto
-    changes = tuple([
-        _tnew(EntityChange, (c.urn, eid, decode_properties(c.properties, "change of entity", eid)))
-        for c in cs.changes
-        for eid in (c.entityID,)
-    ])
-    return ChangeSet(changes, tuple(cs.deletes))
+    return ChangeSet(tuple([_change_of(c) for c in cs.changes]), tuple(cs.deletes))
+
+
+# ---- the change memo ----------------------------------------------------------------------------
+#
+# The kernel re-sends, every step, everything an agent perceives: on the recorded test-map traces 98 % of a
+# KASense's entity changes are byte for byte one of the step before (blockades, roads, quiet buildings).
+# Their decoded values are immutable, so one decode per distinct EntityChangeProto is enough, and a dict
+# lookup replaces the protobuf runtime's per-field access (most of a step's cost). Two generations bound
+# the memory: when the young one holds `MEMO_GENERATION` changes it becomes the old one, and a change
+# found in the old one moves back to the young.
+
+MEMO_GENERATION = 4096
+_memo_young: dict[bytes, EntityChange] = {}
+_memo_old: dict[bytes, EntityChange] = {}
+
+
+def clear_change_memo() -> None:
+    """Forget every decoded change (a benchmark's cold start; decoding never needs it)."""
+    global _memo_old
+    _memo_young.clear()
+    _memo_old = {}
+
+
+def _remember(key: bytes, change: EntityChange) -> None:
+    global _memo_young, _memo_old
+    if len(_memo_young) >= MEMO_GENERATION:
+        _memo_old, _memo_young = _memo_young, {}
+    _memo_young[key] = change
+
+
+def decode_changeset_at(buf: bytes, s: int, e: int, parse) -> ChangeSet:  # noqa: ANN001 - bytes -> ChangeSetProto
+    """`decode_changeset(parse(buf[s:e]))`, with each change decoded once per distinct bytes.
+
+    Only the kernel's plain form takes the memo: nothing but changes (field 1, length-delimited). Anything
+    else (deletes, unknown fields, odd varints) goes whole to `parse` (the runtime's ChangeSetProto parse,
+    raising `DecodeError`) and `decode_changeset`. Changes not in the memo are decoded from that same
+    parse (its changes come in wire order), so the value and every error are what the runtime alone gives:
+    a remembered change decoded without error, so the first bad one is still the one reported.
+    """
+    keys = []
+    pos = s
+    while pos < e:
+        if buf[pos] != 0x0A or pos + 1 >= e:
+            return decode_changeset(parse(buf[s:e]))
+        n = buf[pos + 1]
+        pos += 2
+        if n >= 0x80:
+            try:
+                n, pos = read_varint(buf, pos - 1, e)
+            except DecodeError:
+                return decode_changeset(parse(buf[s:e]))
+        end = pos + n
+        if end > e:
+            return decode_changeset(parse(buf[s:e]))
+        keys.append(buf[pos:end])
+        pos = end
+    changes: list[EntityChange | None] = []
+    missed = False
+    young = _memo_young
+    for k in keys:
+        c = young.get(k)
+        if c is None:
+            c = _memo_old.get(k)
+            if c is None:
+                missed = True
+            else:
+                _remember(k, c)
+                young = _memo_young
+        changes.append(c)
+    if missed:
+        protos = parse(buf[s:e]).changes
+        for i, c in enumerate(changes):
+            if c is None:
+                changes[i] = c = _change_of(protos[i])
+                _remember(keys[i], c)
+    return ChangeSet(tuple(changes), ())
 
 
 # ---- encoding -----------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from google.protobuf.message import DecodeError as _PbDecodeError
 from . import schema
 from ._values import (
     changeset_body,
-    decode_changeset,
+    decode_changeset_at,
     decode_entities,
     entity_bytes,
     entity_list_body,
@@ -399,6 +399,10 @@ def _parse(cls, data: bytes):  # noqa: ANN001, ANN202 - protobuf class and insta
         raise DecodeError(f"malformed {cls.DESCRIPTOR.name}: {exc}") from None
 
 
+def _parse_changeset(data: bytes):  # noqa: ANN202 - ChangeSetProto
+    return _parse(schema.ChangeSetProto, data)
+
+
 def _decode_config(buf: bytes, s: int, e: int) -> Config:
     data: dict[str, str] = {}
     pos = s
@@ -472,7 +476,7 @@ def _decode_component(kind: Kind, buf: bytes, s: int, e: int, depth: int) -> Any
     if wt != WT_LEN:
         raise DecodeError(f"{kind.field_name} has wire type {wt}")
     if kind is Kind.CHANGE_SET:
-        return decode_changeset(_parse(schema.ChangeSetProto, buf[vs:ve]))
+        return decode_changeset_at(buf, vs, ve, _parse_changeset)
     if kind is Kind.INT_LIST or kind is Kind.ENTITY_ID_LIST:
         return tuple(_parse(schema.IntListProto, buf[vs:ve]).values)
     if kind is Kind.RAW:

@@ -26,6 +26,7 @@ from agent.brigade import Brigade, to_message
 from agent.radio import Radio
 from agent.world import WorldModel
 from protocol import schema
+from protocol._values import clear_change_memo
 from protocol.entities import Config, Edge, Entity, Property
 from protocol.messages import AKSpeak, KAConnectOK, KASense, decode_message, encode_message
 from protocol.trace import iter_trace, read_trace
@@ -114,6 +115,7 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
     gc.disable()  # measure the work, not the collector's timing luck
     try:
         for _ in range(passes):
+            clear_change_memo()  # every pass starts as a connection does, with nothing decoded yet
             world = WorldModel.from_connect_ok(ok)
             brigade = Brigade(ok.agent_id, world, make_policy())
             radio = Radio.for_world(ok.agent_id, world)
@@ -366,6 +368,7 @@ def time_team_steps(folder: Path, make_policy: Callable[[], object],
     steps = sorted(set().union(*(s.keys() for _, s in team_data)))[:max_steps]
     parse = schema.MessageProto.FromString
     cpu, wall, bare = [], [], []
+    clear_change_memo()
     gc.collect()
     gc.freeze()
     try:
