@@ -41,6 +41,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--maps", help="maps folder holding test/, sakae/, sakae-fire-era/ (default: the shipped maps)")
     p.add_argument("--steps", type=int, default=300, help="steps per run (default 300)")
     p.add_argument("--repeat", type=int, default=5, help="runs per case, the best is kept (default 5)")
+    p.add_argument("--digest", action="store_true",
+                   help="time nothing: print a digest of every step of a fixed set of episodes (compare it before "
+                        "and after a speed change: equal digests, no decision changed)")
+    p.add_argument("--digest-seeds", type=int, default=6, metavar="N",
+                   help="seeds per test-map case of --digest (default 6)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -146,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
 
     maps = Path(args.maps) if args.maps else shipped_maps_dir()
     steps, repeat = args.steps, args.repeat
+    if args.digest:
+        return _print_digests(maps, args)
 
     def say(msg: str) -> None:
         if not args.json:
@@ -261,6 +268,24 @@ def run(args: argparse.Namespace) -> int:
           f"{TARGET_TEST_EPISODE_LOS_S} s {ok[t['test_episode_los_ok']]}; "
           f"{t['test_episode_los_vs_omniscient']:.2f}× the omniscient episode "
           f"(CPU time {t['test_episode_los_cpu_vs_omniscient']:.2f}×)")
+    return 0
+
+
+def _print_digests(maps: Path, args: argparse.Namespace) -> int:
+    from sim_lite.gml import MapError
+    from tools.bench_sim_digest import episode_digests
+
+    if args.digest_seeds < 1:
+        raise UsageError("--digest-seeds must be at least 1")
+    try:
+        digests = episode_digests(maps, seeds=args.digest_seeds)
+    except MapError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"digest_seeds": args.digest_seeds, "digests": digests}, sort_keys=True))
+        return 0
+    for name, digest in digests.items():
+        print(f"{digest}  {name}")
     return 0
 
 
