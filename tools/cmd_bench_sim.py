@@ -46,6 +46,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "and after a speed change: equal digests, no decision changed)")
     p.add_argument("--digest-seeds", type=int, default=6, metavar="N",
                    help="seeds per test-map case of --digest (default 6)")
+    p.add_argument("--digest-sakae-steps", type=int, default=60, metavar="N",
+                   help="steps of --digest's Sakae episode (default 60; 0 leaves it out)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -275,10 +277,10 @@ def _print_digests(maps: Path, args: argparse.Namespace) -> int:
     from sim_lite.gml import MapError
     from tools.bench_sim_digest import episode_digests
 
-    if args.digest_seeds < 1:
-        raise UsageError("--digest-seeds must be at least 1")
+    if args.digest_seeds < 1 or args.digest_sakae_steps < 0:
+        raise UsageError("--digest-seeds must be at least 1 and --digest-sakae-steps at least 0")
     try:
-        digests = episode_digests(maps, seeds=args.digest_seeds)
+        digests = episode_digests(maps, seeds=args.digest_seeds, sakae_steps=args.digest_sakae_steps)
     except MapError as exc:
         raise UsageError(str(exc)) from None
     if args.json:
