@@ -12,8 +12,9 @@ Road edges are left out here: they never block and sim_lite reports no roads.
 
 The geometry is precomputed once per city (`LineOfSight`): every building edge with its owner and whether it
 blocks, bucketed in a grid of `max_distance` cells so a query tests only the edges in the 3 × 3 cells around
-it. One query casts all rays against those edges at once (numpy); results are kept per position, since
-brigades spend most steps standing (extinguishing, refilling). The buildings seen from every area centre of
+it. One query casts all rays against those edges at once (numpy), the parts of each ray–edge test that do
+not depend on where the rays start tabled once per city; results are kept per position, since brigades spend
+most steps standing (extinguishing, refilling). The buildings seen from every area centre of
 the city are also computed up front and stored in the on-disk cache (`sim_lite.cache`), so a later process
 on the same map starts with them.
 
@@ -185,6 +186,18 @@ def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, i
     return t, hit
 
 
+def _ray_edge_tables(e: Edges, dx: np.ndarray, dy: np.ndarray,
+                     length: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What `_crossings` computes for a ray and an edge without the ray's start, for every edge × ray ([E, S]):
+    the cross product (1.0 where the two are parallel), whether they are not parallel, and that and a wall.
+    The same expressions as `_crossings`, so a cast from the tables gives its numbers bit for bit. Memory:
+    10 bytes per edge and ray (Sakae, 72 rays: 2.9 MB)."""
+    d = dx[:, None] * e.dy[None, :] - dy[:, None] * e.dx[None, :]
+    ok = np.abs(d) > _PARALLEL * np.maximum(length[:, None] * e.length[None, :], 1e-300)
+    d[~ok] = 1.0
+    return np.ascontiguousarray(d.T), np.ascontiguousarray(ok.T), np.ascontiguousarray((ok & e.wall[None, :]).T)
+
+
 class LineOfSight:
     """The kernel's line-of-sight perception on one city (see the module docstring)."""
 
@@ -197,6 +210,7 @@ class LineOfSight:
         self._ray_dx = np.sin(angles) * r
         self._ray_dy = np.cos(angles) * r
         self._ray_len = np.hypot(self._ray_dx, self._ray_dy)  # once, not at every cast
+        self._cross, self._crosses, self._crosses_wall = _ray_edge_tables(e, self._ray_dx, self._ray_dy, self._ray_len)
         # Grid of r × r cells: edge k is listed in every cell its bounding box touches.
         self._cell = r
         lo_x = np.minimum(e.x1, e.x2)
@@ -205,7 +219,7 @@ class LineOfSight:
         hi_y = np.maximum(e.y1, e.y2)
         self._box = (lo_x, hi_x, lo_y, hi_y)
         self._grid: dict[tuple[int, int], np.ndarray] = {}
-        self._block: dict[tuple[int, int], np.ndarray] = {}
+        self._block: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
         if len(e):
             cx0, cx1 = np.floor(lo_x / r).astype(np.int64), np.floor(hi_x / r).astype(np.int64)
             cy0, cy1 = np.floor(lo_y / r).astype(np.int64), np.floor(hi_y / r).astype(np.int64)
@@ -225,27 +239,35 @@ class LineOfSight:
         """Edges whose bounding box meets the ±max_distance square around (x, y)."""
         r = self._cell
         i, j = int(np.floor(x / r)), int(np.floor(y / r))
-        cand = self._block.get((i, j))
-        if cand is None:  # the edges of the 3 × 3 cells around cell (i, j), once per cell
+        block = self._block.get((i, j))
+        if block is None:  # the edges of the 3 × 3 cells around cell (i, j) and their boxes, once per cell
             parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
                      if c in self._grid]
-            cand = self._block[(i, j)] = (np.unique(np.concatenate(parts)) if parts
-                                          else np.zeros(0, dtype=np.int64))
+            cand = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+            block = self._block[(i, j)] = (cand, *(side[cand] for side in self._box))
+        cand, lo_x, hi_x, lo_y, hi_y = block
         if cand.size == 0:
             return cand
-        lo_x, hi_x, lo_y, hi_y = self._box
-        keep = (hi_x[cand] >= x - r) & (lo_x[cand] <= x + r) & (hi_y[cand] >= y - r) & (lo_y[cand] <= y + r)
+        keep = (hi_x >= x - r) & (lo_x <= x + r) & (hi_y >= y - r) & (lo_y <= y + r)
         return cand[keep]
 
     def _cast(self, x: float, y: float) -> np.ndarray:
+        """`_crossings` of every ray against the edges near (x, y), edge by ray ([K, S]), with the parts that
+        do not depend on (x, y) taken from the tables: the same numbers, at every pair, as `_crossings`."""
         idx = self._near(x, y)
         if idx.size == 0:
             return np.zeros(0, dtype=np.int64)
-        t, hit = _crossings(x, y, self._ray_dx, self._ray_dy, self.edges, idx, self._ray_len)
-        blocking = hit & self.edges.wall[idx][None, :]
-        stop = np.where(blocking, t, np.inf).min(axis=1)  # per ray: the first wall, inf if none
-        seen = (hit & (t <= stop[:, None])).any(axis=0)
-        return np.unique(self.edges.owner[idx[seen]])
+        e = self.edges
+        ex, ey = e.dx[idx], e.dy[idx]
+        cx, cy = e.x1[idx] - x, e.y1[idx] - y
+        d = self._cross[idx]
+        t = (cx * ey - cy * ex)[:, None] / d
+        u = (cx[:, None] * self._ray_dy - cy[:, None] * self._ray_dx) / d
+        meets = (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)  # `hit` without the parallel test
+        # Per ray, the first wall (inf: none); an edge is seen where a ray meets it no farther than that.
+        stop = np.minimum.reduce(t, axis=0, where=meets & self._crosses_wall[idx], initial=np.inf)
+        seen = np.logical_or.reduce(t <= stop, axis=1, where=meets & self._crosses[idx], initial=False)
+        return np.unique(e.owner[idx[seen]])
 
     def buildings_seen(self, x: float, y: float) -> np.ndarray:
         """Sorted indices of the buildings a brigade at (x, y) sees (int64, read-only)."""

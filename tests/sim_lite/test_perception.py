@@ -267,3 +267,34 @@ def test_from_inside_refuge_960_only_it_and_251_are_seen(test_city) -> None:
     los = LineOfSight(test_city, use_disk_cache=False)
     x, y = test_city.building_xy[test_city.building_index(960)]
     assert set(test_city.building_ids[los.buildings_seen(x, y)].tolist()) == {960, 251}
+
+
+def _cast_by_crossings(los: LineOfSight, x: float, y: float) -> np.ndarray:
+    """The cast computed from `_crossings` alone, ray by edge, as before the tables: the reference."""
+    from sim_lite.perception import _crossings
+
+    idx = los._near(x, y)
+    if idx.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    t, hit = _crossings(x, y, los._ray_dx, los._ray_dy, los.edges, idx, los._ray_len)
+    stop = np.where(hit & los.edges.wall[idx][None, :], t, np.inf).min(axis=1)
+    return np.unique(los.edges.owner[idx[(hit & (t <= stop[:, None])).any(axis=0)]])
+
+
+def test_the_tabled_cast_sees_what_crossings_see_everywhere(maps_dir, test_city) -> None:
+    """Random points over the map and its surroundings, every edge's ends and middle (rays that start on a
+    wall), every area centre: the same buildings as the reference."""
+    los = LineOfSight(test_city, read_perception_config(maps_dir / "test"), use_disk_cache=False)
+    e = los.edges
+    lo, hi = los._area_xy.min(axis=0) - 5000, los._area_xy.max(axis=0) + 5000
+    points = [tuple(p) for p in np.random.default_rng(7).uniform(lo, hi, size=(3000, 2))]
+    ends = np.stack([e.x1, e.y1], axis=1)
+    middles = np.stack([(e.x1 + e.x2) / 2, (e.y1 + e.y2) / 2], axis=1)
+    points += [tuple(p) for p in np.concatenate([ends, middles]).tolist()]
+    points += [tuple(p) for p in los._area_xy.tolist()]
+    seen_somewhere = 0
+    for x, y in points:
+        got = los._cast(x, y)
+        assert np.array_equal(got, _cast_by_crossings(los, x, y)), (x, y)
+        seen_somewhere += got.size > 0
+    assert seen_somewhere > len(points) // 2
