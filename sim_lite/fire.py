@@ -57,6 +57,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import logging
+import math
 import time
 import weakref
 from dataclasses import dataclass
@@ -89,6 +90,8 @@ FUEL_HIGH, FUEL_LOW = 0.66, 0.33  # fieryness fuel bands (§1.6)
 # Air-cell and building temperatures below this (degrees) count as cold for the active region, and air cells
 # colder than this are set to 0, so the region can shrink (measured effect on temperatures: < 1e-4 degrees).
 NEGLIGIBLE_HEAT = 1e-3
+#: Cooling passes over at most this many watered buildings run building by building (`FireModel._cool_each`).
+SCALAR_COOL_MAX = 8
 FULL_GRID_CELLS = 4096  # grids up to this many cells are diffused whole, larger ones on the active region
 
 
@@ -560,6 +563,12 @@ class FireModel:
         idx = np.flatnonzero((self.water > 0) & (self.energy > 0))
         if idx.size == 0:
             return
+        if idx.size <= SCALAR_COOL_MAX:
+            self._cool_each(idx.tolist())
+        else:
+            self._cool_all(idx)
+
+    def _cool_all(self, idx: np.ndarray) -> None:
         p = self.params
         e = self.energy[idx]
         w = self.water[idx]
@@ -573,6 +582,25 @@ class FireModel:
         self.energy[idx] = np.where(enough, e - q, 0.0)
         used = np.where(enough, w, np.floor(w * e / np.where(q > 0, q, 1.0)).astype(np.int64))
         self.water[idx] = w - used
+
+    def _cool_each(self, idx: list[int]) -> None:
+        """`_cool_all` one building at a time, in Python floats (IEEE doubles, the same operations in the same
+        order, so the same bits): a few watered buildings cost less than two dozen array operations."""
+        p = self.params
+        on_fire_k, off_fire_k = p.water_thermal_capacity, p.gamma * p.water_thermal_capacity
+        energy, water, inv_cap, t_ign = self.energy, self.water, self._inv_cap, self.ignition_temperature
+        fuel, inflammable = self.fuel, self.inflammable
+        for i in idx:
+            e = float(energy[i])
+            w = int(water[i])
+            on_fire = e * float(inv_cap[i]) >= float(t_ign[i]) and fuel[i] > 0 and inflammable[i]
+            q = w * (on_fire_k if on_fire else off_fire_k)
+            if q <= e:
+                energy[i] = e - q
+                water[i] = 0
+            else:
+                energy[i] = 0.0
+                water[i] = w - math.floor(w * e / (q if q > 0 else 1.0))
 
     def _warm_box(self) -> tuple[int, int, int, int] | None:
         """Padded-grid box of the cells under buildings warmer than NEGLIGIBLE_HEAT (those can heat the air)."""

@@ -338,3 +338,28 @@ def test_fieryness_codes_follow_the_rules_in_order_on_every_band_edge() -> None:
         got = fieryness_of(t, fuel, f0, watered, inflammable, t_ign)
         assert got.dtype == np.int64
         assert np.array_equal(got, _fieryness_rules_in_order(t, fuel, f0, watered, inflammable, t_ign))
+
+
+def test_cooling_building_by_building_gives_the_bits_of_the_array_pass() -> None:
+    """`_cool_each` (a few watered buildings) against `_cool_all` on random states: the same energies and
+    water, bit for bit, on buildings on fire, merely warm, not inflammable, without fuel, with too little water
+    and with plenty."""
+    m = model(box_city([Box(i * 20000.0, 0, 5 + i, floors=1 + i % 3, code=i % 3) for i in range(10)]))
+    rng = np.random.default_rng(3)
+    cases = 0
+    for _ in range(400):
+        m.reset()
+        t = rng.choice([0.0, 10.0, 40.0, 47.0, 200.0, 900.0], size=m.n) * rng.uniform(0.5, 1.5, size=m.n)
+        m.energy[:] = np.where(rng.random(m.n) < 0.2, 0.0, t * m.capacity)
+        m.fuel[:] = np.where(rng.random(m.n) < 0.2, 0.0, m.initial_fuel * rng.random(m.n))
+        m.water[:] = np.where(rng.random(m.n) < 0.3, 0, rng.integers(1, 40000, size=m.n))
+        m.inflammable[:] = rng.random(m.n) < 0.8
+        idx = np.flatnonzero((m.water > 0) & (m.energy > 0))
+        before = (m.energy.copy(), m.water.copy())
+        m._cool_all(idx)
+        want = (m.energy.copy(), m.water.copy())
+        m.energy[:], m.water[:] = before
+        m._cool_each(idx.tolist())
+        assert m.energy.tobytes() == want[0].tobytes() and np.array_equal(m.water, want[1])
+        cases += idx.size
+    assert cases > 1000
