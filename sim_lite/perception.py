@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import math
 import weakref
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -238,7 +239,7 @@ class LineOfSight:
     def _near(self, x: float, y: float) -> np.ndarray:
         """Edges whose bounding box meets the ±max_distance square around (x, y)."""
         r = self._cell
-        i, j = int(np.floor(x / r)), int(np.floor(y / r))
+        i, j = math.floor(x / r), math.floor(y / r)
         block = self._block.get((i, j))
         if block is None:  # the edges of the 3 × 3 cells around cell (i, j) and their boxes, once per cell
             parts = [self._grid[c] for c in ((i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
@@ -267,7 +268,7 @@ class LineOfSight:
         # Per ray, the first wall (inf: none); an edge is seen where a ray meets it no farther than that.
         stop = np.minimum.reduce(t, axis=0, where=meets & self._crosses_wall[idx], initial=np.inf)
         seen = np.logical_or.reduce(t <= stop, axis=1, where=meets & self._crosses[idx], initial=False)
-        return np.unique(e.owner[idx[seen]])
+        return np.flatnonzero(np.bincount(e.owner[idx[seen]]))  # the owners, sorted, once each
 
     def buildings_seen(self, x: float, y: float) -> np.ndarray:
         """Sorted indices of the buildings a brigade at (x, y) sees (int64, read-only)."""
