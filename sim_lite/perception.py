@@ -221,6 +221,7 @@ class LineOfSight:
         self._box = (lo_x, hi_x, lo_y, hi_y)
         self._grid: dict[tuple[int, int], np.ndarray] = {}
         self._block: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        self._last_near: tuple[float, float, np.ndarray] | None = None
         if len(e):
             cx0, cx1 = np.floor(lo_x / r).astype(np.int64), np.floor(hi_x / r).astype(np.int64)
             cy0, cy1 = np.floor(lo_y / r).astype(np.int64), np.floor(hi_y / r).astype(np.int64)
@@ -237,7 +238,11 @@ class LineOfSight:
 
     # ---- queries ---------------------------------------------------------------------------------------
     def _near(self, x: float, y: float) -> np.ndarray:
-        """Edges whose bounding box meets the ±max_distance square around (x, y)."""
+        """Edges whose bounding box meets the ±max_distance square around (x, y) (read-only: the last query's
+        answer is kept, as a new position is asked for its buildings and then for its humans)."""
+        last = self._last_near
+        if last is not None and last[0] == x and last[1] == y:
+            return last[2]
         r = self._cell
         i, j = math.floor(x / r), math.floor(y / r)
         block = self._block.get((i, j))
@@ -250,7 +255,9 @@ class LineOfSight:
         if cand.size == 0:
             return cand
         keep = (hi_x >= x - r) & (lo_x <= x + r) & (hi_y >= y - r) & (lo_y <= y + r)
-        return cand[keep]
+        near = cand[keep]
+        self._last_near = (x, y, near)
+        return near
 
     def _cast(self, x: float, y: float) -> np.ndarray:
         """`_crossings` of every ray against the edges near (x, y), edge by ray ([K, S]), with the parts that
