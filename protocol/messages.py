@@ -360,18 +360,26 @@ _SPECS: dict[int, _Spec] = {urn: _spec(urn, cls) for urn, cls in MESSAGE_CLASSES
 def _component_value(buf: bytes, s: int, e: int) -> tuple[int, int, int, int]:
     """(oneof field number, wire type, value start, value end) of a MessageComponentProto in buf[s:e].
 
-    Like protobuf: the last oneof member present wins; unknown fields are skipped.
+    Like protobuf: the last oneof member present wins; unknown fields are skipped. One-byte tags and lengths
+    (nearly all of them) are read in place; `read_varint` reads, and names the faults of, everything else.
     """
     found = None
     pos = s
     while pos < e:
-        tag, pos = read_varint(buf, pos, e)
+        tag = buf[pos]
+        if tag < 0x80:
+            pos += 1
+        else:
+            tag, pos = read_varint(buf, pos, e)
         number, wt = tag >> 3, tag & 7
         if wt == WT_VARINT:
             start = pos
             pos = read_varint(buf, pos, e)[1]
         elif wt == WT_LEN:
-            n, start = read_varint(buf, pos, e)
+            if pos < e and buf[pos] < 0x80:
+                n, start = buf[pos], pos + 1
+            else:
+                n, start = read_varint(buf, pos, e)
             pos = start + n
             if pos > e:
                 raise DecodeError(f"field {number} of length {n} runs past the end of the component")
@@ -465,9 +473,12 @@ def _decode_commands(buf: bytes, s: int, e: int, depth: int) -> tuple[Message, .
     return tuple(out)
 
 
+_KIND_NUMBER = {k: k.value for k in Kind}  # a dict lookup, not the enum's property, on every component
+
+
 def _decode_component(kind: Kind, buf: bytes, s: int, e: int, depth: int) -> Any:
     number, wt, vs, ve = _component_value(buf, s, e)
-    if number != kind.value:
+    if number != _KIND_NUMBER[kind]:
         raise DecodeError(f"value in {_FIELD_NAMES[number]}, expected {kind.field_name}")
     if number in (5, 9):  # entityID, intValue
         if wt != WT_VARINT:
@@ -503,14 +514,25 @@ def _decode_component(kind: Kind, buf: bytes, s: int, e: int, depth: int) -> Any
 
 
 def _entries(buf: bytes, s: int, e: int) -> tuple[int, list[tuple[int, int, int]]]:
-    """(message urn, [(component key, value start, value end), ...] in wire order) of a MessageProto."""
+    """(message urn, [(component key, value start, value end), ...] in wire order) of a MessageProto.
+
+    One-byte tags and lengths are read in place (as in `_component_value`), everything else by `read_varint`.
+    """
     urn = 0
     entries = []
     pos = s
     while pos < e:
-        tag, pos = read_varint(buf, pos, e)
+        tag = buf[pos]
+        if tag < 0x80:
+            pos += 1
+        else:
+            tag, pos = read_varint(buf, pos, e)
         if tag == 0x12:  # components = 2: one map entry
-            n, pos = read_varint(buf, pos, e)
+            if pos < e and buf[pos] < 0x80:
+                n = buf[pos]
+                pos += 1
+            else:
+                n, pos = read_varint(buf, pos, e)
             end = pos + n
             if end > e:
                 raise DecodeError(f"component entry #{len(entries)} runs past the end of the message")
@@ -518,12 +540,20 @@ def _entries(buf: bytes, s: int, e: int) -> tuple[int, list[tuple[int, int, int]
             vs = ve = -1
             q = pos
             while q < end:
-                t, q = read_varint(buf, q, end)
+                t = buf[q]
+                if t < 0x80:
+                    q += 1
+                else:
+                    t, q = read_varint(buf, q, end)
                 if t == 0x08:
                     k, q = read_varint(buf, q, end)
                     key = as_int32(k)
                 elif t == 0x12:
-                    m, q = read_varint(buf, q, end)
+                    if q < end and buf[q] < 0x80:
+                        m = buf[q]
+                        q += 1
+                    else:
+                        m, q = read_varint(buf, q, end)
                     vs, ve = q, q + m
                     q = ve
                     if q > end:
