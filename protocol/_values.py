@@ -105,9 +105,11 @@ def decode_changeset(cs) -> ChangeSet:  # noqa: ANN001 - ChangeSetProto
 # Their decoded values are immutable, so one decode per distinct EntityChangeProto is enough, and a dict
 # lookup replaces the protobuf runtime's per-field access (most of a step's cost). Two generations bound
 # the memory: when the young one holds `MEMO_GENERATION` changes it becomes the old one, and a change
-# found in the old one moves back to the young.
+# found in the old one moves back to the young. 1024 a generation: at most about 2 MB; a recorded Sakae team
+# of 12 brigades in one process misses 12.8 % of its changes with it, the same as with an unbounded memo (12.6 %:
+# every miss is a change not seen before), and a test-map brigade sees fewer than 200 distinct changes a game.
 
-MEMO_GENERATION = 4096
+MEMO_GENERATION = 1024
 _memo_young: dict[bytes, EntityChange] = {}
 _memo_old: dict[bytes, EntityChange] = {}
 
