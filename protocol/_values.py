@@ -1,7 +1,8 @@
 """Entity / property / change-set codec between the protobuf runtime's objects and `entities` values.
 
-Decoding walks the runtime's parsed objects (fast C parse, one Python pass building immutable values);
-encoding writes the wire bytes directly, field by field in field-number order with proto3's rules
+Decoding walks the runtime's parsed objects (fast C parse, one Python pass building immutable values); a
+KASense's change set goes through the change memo (`decode_changeset_at`: each distinct entity change is
+decoded once, as the kernel re-sends the same ones every step); encoding writes the wire bytes directly, field by field in field-number order with proto3's rules
 (implicit-presence scalars skipped at their default, oneof members always written, repeated ints
 packed) — the same bytes the kernel's Java protobuf writes.
 """
