@@ -7,7 +7,7 @@ meant to make episodes faster: equal digests mean no decision and no perception 
 
 Cases: the bench's own test-map episode (two brigades, fires at 953 and 940, `adf`) with the omniscient view
 and with line of sight; the test map in the fire-era world (random ignitions, four brigades, walking
-civilians, several strategies) by line of sight; a short Sakae fire-era episode by line of sight (many
+civilians, several strategies) by line of sight, with the shared team and with the radio team; a short Sakae fire-era episode by line of sight (many
 brigades, perception over several grid cells).
 """
 
@@ -49,11 +49,12 @@ def _cases(maps: Path, seeds: int, sakae_steps: int) -> list[Case]:
         out.append(Case(f"test 2 fires adf {mode}", lambda mode=mode: FireEnv(
             two_fires, n_brigades=2, params=params, steps=300, early_termination=False, perception=mode,
             perception_config=cfg.perception), "adf", tuple(range(seeds))))
-    for strategy in FIRE_ERA_STRATEGIES:
-        out.append(Case(f"test fire-era {strategy} los", lambda: FireEnv(
-            one_fire, n_brigades=4, profile="fire-era", params=params, fire_config=cfg.fire_config, steps=300,
-            civilians_walk=True, perception="los", perception_config=cfg.perception), strategy,
-            tuple(range(100, 100 + max(1, seeds // 2)))))
+    for team in ("shared", "radio"):
+        for strategy in FIRE_ERA_STRATEGIES:
+            out.append(Case(f"test fire-era {strategy} los {team}", lambda team=team: FireEnv(
+                one_fire, n_brigades=4, profile="fire-era", params=params, fire_config=cfg.fire_config, steps=300,
+                civilians_walk=True, perception="los", perception_config=cfg.perception, team=team), strategy,
+                tuple(range(100, 100 + max(1, seeds // 2)))))
     era = maps / "sakae-fire-era"
     scenario = era / "map" / "scenario.xml"
     if sakae_steps > 0 and scenario.is_file():
