@@ -9,6 +9,9 @@ Cases (best of ``--repeat`` runs each):
   perception, view), with the omniscient view and with line-of-sight perception, interleaved;
 - Sakae fire-era scenario (7 fires, 48 brigades, 300 civilians, `adf`): the same split.
 
+`--digest` times nothing: it prints a digest of every step of a fixed set of episodes
+(`tools.bench_sim_digest`), to run before and after a speed change: equal digests, no decision changed.
+
 Targets (issue 4): a 300-step Sakae free burn from one ignition (187376) ≤ 0.4 s with the precomputation
 cached (the real Java fire core needs ≈ 0.84 s warm), and a 300-step test-map episode with two brigades
 ≤ 0.1 s (the real kernel needs ≈ 375 s); with perception ≤ 0.2 s (issue 12).
@@ -202,11 +205,15 @@ def run(args: argparse.Namespace) -> int:
                           early_termination=False, perception=mode, perception_config=test_cfg.perception)
             for mode in ("omniscient", "los")}
     best: dict[str, dict[str, float]] = {}
+    totals: dict[str, list[float]] = {mode: [] for mode in envs}
     for _ in range(repeat):  # alternate, so a change of machine load hits both figures alike
         for mode, env in envs.items():
             e = _episode(env, "adf", steps, 1)
+            totals[mode].append(e["total_s"])
             if mode not in best or e["total_s"] < best[mode]["total_s"]:
                 best[mode] = e
+    for mode in envs:  # beside the best run, the median one: what a loaded machine gives most of the time
+        best[mode]["total_median_s"] = float(np.median(totals[mode]))
     out["test_episode_2_brigades"] = best["omniscient"]
     out["test_episode_2_brigades_los"] = best["los"]
 
@@ -256,6 +263,8 @@ def run(args: argparse.Namespace) -> int:
         e = out[key]
         print(title)
         row("whole episode", e["total_s"])
+        if "total_median_s" in e:
+            row("whole episode, median run", e["total_median_s"])
         print(f"    {'CPU time of this process':<42} {e['cpu_s']:8.4f} s")
         for part in ("fire", "env", "tactics", "decision"):
             share = e[f"{part}_s"] / e["total_s"]

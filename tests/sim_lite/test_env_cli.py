@@ -58,6 +58,7 @@ def test_bench_sim_json(maps_dir, capsys) -> None:
     assert ep["total_s"] >= ep["fire_s"] > 0 and ep["choose_calls"] > 0
     los = out["test_episode_2_brigades_los"]  # the same episode with line-of-sight perception, beside it
     assert los["total_s"] >= los["fire_s"] > 0
+    assert los["total_median_s"] >= los["total_s"] and ep["total_median_s"] >= ep["total_s"]  # best <= median
     assert t["test_episode_los_vs_omniscient"] == pytest.approx(los["total_s"] / ep["total_s"])
     assert t["test_episode_los_cpu_vs_omniscient"] == pytest.approx(los["cpu_s"] / ep["cpu_s"]) and los["cpu_s"] > 0
 
