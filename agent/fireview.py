@@ -31,9 +31,19 @@ HP_MAX = 10000  # every human's starting HP in RCRS (PROTOCOL.md §5.7)
 NEIGHBOUR_RADIUS_MM = 50000.0
 
 
+_ON_FIRE_CODES = np.zeros(BURNT_OUT + 1, dtype=bool)
+_ON_FIRE_CODES[HEATING:INFERNO + 1] = True
+
+
 def on_fire(fieryness: np.ndarray) -> np.ndarray:
-    """Boolean mask of buildings that are burning (codes 1–3)."""
-    return (fieryness >= HEATING) & (fieryness <= INFERNO)
+    """Boolean mask of buildings that are burning (codes 1–3).
+
+    Integer codes are looked up in a table (one array operation; the tactics ask several times a step), codes
+    outside 0–8 clipped to 0 or 8, which are not burning either; other values are compared."""
+    f = np.asarray(fieryness)
+    if f.dtype.kind == "i":
+        return _ON_FIRE_CODES.take(f, mode="clip")
+    return (f >= HEATING) & (f <= INFERNO)
 
 
 @dataclass(frozen=True)

@@ -363,3 +363,17 @@ def test_cooling_building_by_building_gives_the_bits_of_the_array_pass() -> None
         assert m.energy.tobytes() == want[0].tobytes() and np.array_equal(m.water, want[1])
         cases += idx.size
     assert cases > 1000
+
+
+def test_on_fire_is_codes_1_to_3_for_every_integer_and_any_dtype() -> None:
+    from agent.fireview import on_fire
+
+    codes = np.arange(-20, 40)
+    want = (codes >= 1) & (codes <= 3)
+    for dtype in (np.int64, np.int32, np.int8, np.float64, np.uint8):
+        c = codes.astype(dtype) if dtype is not np.uint8 else np.arange(0, 40, dtype=np.uint8)
+        w = want if dtype is not np.uint8 else (c >= 1) & (c <= 3)
+        got = on_fire(c)
+        assert got.dtype == bool and np.array_equal(got, w), dtype
+    assert on_fire(np.array([[0, 2], [3, 9]])).tolist() == [[False, True], [True, False]]
+    assert bool(on_fire(np.int64(2))) and not bool(on_fire(np.int64(8)))
