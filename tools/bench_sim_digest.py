@@ -80,13 +80,16 @@ def _step_record(env: Any, commands: list, info: dict[str, Any]) -> bytes:
     return b"\0".join(parts)
 
 
-def episode_digests(maps: Path, seeds: int = 6, sakae_steps: int = 60) -> dict[str, str]:
-    """{case name: sha256 over every step of every seed} and "all" over the cases, in order."""
+def episode_digests(maps: Path, seeds: int = 6, sakae_steps: int = 60, only: str | None = None) -> dict[str, str]:
+    """{case name: sha256 over every step of every seed} and "all" over the cases, in order; `only`: the cases
+    whose name contains it."""
     from agent.decision.strategies import make_strategy
 
     total = hashlib.sha256()
     out: dict[str, str] = {}
     for case in _cases(maps, seeds, sakae_steps):
+        if only is not None and only not in case.name:
+            continue
         env = case.make_env()
         h = hashlib.sha256()
         for seed in case.seeds:
