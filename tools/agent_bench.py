@@ -4,7 +4,8 @@ Per step, what the client does with one KASense: decode it, merge it into the wo
 decide (tactics + strategy), encode the command. The radio team's extra work is timed apart (`radio_p50_ms`):
 fold a mate's report into the world (the brigade's own report of the step before, as if a mate had sent it)
 and build and encode this step's report. Beside it, the bare protobuf parse of the same payload
-(`MessageProto.FromString`), measured in the same run, so the ratio means something on any machine.
+(`MessageProto.FromString`), measured in the same run, so the ratio means something on any machine, and the
+same step with every entity change decoded afresh (`cold_p50_ms`: the change memo emptied before each KASense).
 
 There is no recorded Sakae trace, so a Sakae KAConnectOK is synthesised from the GML map (via
 `sim_lite.gml.load_map`) the way the kernel's registrar builds one (PROTOCOL.md §4.2): every road and
@@ -43,6 +44,9 @@ class StepTiming:
     bare_p50_ms: float
     bare_p95_ms: float
     radio_p50_ms: float | None = None  # the radio team's extra per step (None: the trace's world has no radio)
+    # The same step with every entity change decoded afresh (the change memo emptied before each KASense): what
+    # a step costs when all it sees is new, and the reference for what the memo saves.
+    cold_p50_ms: float | None = None
 
     @property
     def ratio_p50(self) -> float:
@@ -51,7 +55,7 @@ class StepTiming:
     def to_json(self) -> dict:
         return {"trace": self.trace, "steps": self.steps, "p50_ms": self.p50_ms, "p95_ms": self.p95_ms,
                 "bare_parse_p50_ms": self.bare_p50_ms, "bare_parse_p95_ms": self.bare_p95_ms,
-                "ratio_p50": self.ratio_p50, "radio_p50_ms": self.radio_p50_ms}
+                "ratio_p50": self.ratio_p50, "radio_p50_ms": self.radio_p50_ms, "cold_p50_ms": self.cold_p50_ms}
 
 
 @dataclass
@@ -145,6 +149,7 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
                         own = decode_message(said[-1])
                         mate_says = AKSpeak(agent_id=brigade.id + 1, time=own.time, channel=own.channel,
                                             message=own.message)
+        cold = _cold_pass(ok, senses, make_policy, clock)
     finally:
         if gc_was:
             gc.enable()
@@ -152,7 +157,27 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
     b = np.asarray(bare) * 1000.0
     return StepTiming(path.name, len(senses), float(np.percentile(a, 50)), float(np.percentile(a, 95)),
                       float(np.percentile(b, 50)), float(np.percentile(b, 95)),
-                      float(np.percentile(np.asarray(talk) * 1000.0, 50)) if talk else None)
+                      float(np.percentile(np.asarray(talk) * 1000.0, 50)) if talk else None,
+                      float(np.percentile(np.asarray(cold) * 1000.0, 50)))
+
+
+def _cold_pass(ok: KAConnectOK, senses: list[bytes], make_policy: Callable[[], object],
+               clock: Callable[[], float]) -> list[float]:
+    """One pass of `time_steps`' step with the change memo emptied before every KASense (not timed)."""
+    world = WorldModel.from_connect_ok(ok)
+    brigade = Brigade(ok.agent_id, world, make_policy())
+    out = []
+    for payload in senses:
+        clear_change_memo()
+        t0 = clock()
+        sense = decode_message(payload)
+        world.merge_sense(sense)
+        action = brigade.decide(sense.time)
+        if action is not None:
+            encode_message(to_message(action, brigade.id, sense.time))
+        out.append(clock() - t0)
+    clear_change_memo()
+    return out
 
 
 def time_world_build(name: str, ok_payload: bytes, repeats: int = 5) -> BuildTiming:

@@ -96,11 +96,14 @@ def run(args: argparse.Namespace) -> int:
                           "team_steps": team.to_json() if team else None, **verdict}, indent=2))
         return 0
     print("per step (decode KASense + merge + FireView + decide + encode), ms:")
-    print(f"  {'trace':34} {'steps':>5} {'p50':>7} {'p95':>7} {'parse p50':>9} {'ratio':>6} {'radio p50':>9}")
+    print(f"  {'trace':34} {'steps':>5} {'p50':>7} {'p95':>7} {'parse p50':>9} {'ratio':>6} {'radio p50':>9} "
+          f"{'cold p50':>8}")
     for s in steps:
         radio = "-" if s.radio_p50_ms is None else f"{s.radio_p50_ms:.3f}"
+        cold = "-" if s.cold_p50_ms is None else f"{s.cold_p50_ms:.3f}"
         print(f"  {s.trace:34} {s.steps:5d} {s.p50_ms:7.3f} {s.p95_ms:7.3f} {s.bare_p50_ms:9.4f} {s.ratio_p50:6.1f} "
-              f"{radio:>9}")
+              f"{radio:>9} {cold:>8}")
+    print("  (cold: the same step with every entity change decoded afresh, as the first step of a game)")
     print("world from KAConnectOK, ms (best of 5; wall clock, and CPU time of the thread):")
     print(f"  {'map':22} {'bytes':>8} {'entities':>8} {'decode':>7} {'build':>7} {'total':>7} {'bare parse':>10} "
           f"{'decode cpu':>10} {'build cpu':>9}")

@@ -24,6 +24,7 @@ def test_bench_agent_json(traces_dir, capsys):
     for s in out["steps"]:
         assert s["steps"] == 300 and 0 < s["bare_parse_p50_ms"] < s["p50_ms"] <= s["p95_ms"]
         assert s["radio_p50_ms"] > 0  # the recorded test map has radio channels: the radio team's extra
+        assert s["cold_p50_ms"] > s["bare_parse_p50_ms"]  # every change decoded afresh, beside the memo's step
     assert all(b["entities"] == 98 for b in out["world_builds"])
 
 
