@@ -9,6 +9,9 @@ Cases (best of ``--repeat`` runs each):
   perception, view), with the omniscient view and with line-of-sight perception, interleaved;
 - Sakae fire-era scenario (7 fires, 48 brigades, 300 civilians, `adf`): the same split.
 
+`--digest` times nothing: it prints a digest of every step of a fixed set of episodes
+(`tools.bench_sim_digest`), to run before and after a speed change: equal digests, no decision changed.
+
 Targets (issue 4): a 300-step Sakae free burn from one ignition (187376) ≤ 0.4 s with the precomputation
 cached (the real Java fire core needs ≈ 0.84 s warm), and a 300-step test-map episode with two brigades
 ≤ 0.1 s (the real kernel needs ≈ 375 s); with perception ≤ 0.2 s (issue 12).
@@ -41,6 +44,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--maps", help="maps folder holding test/, sakae/, sakae-fire-era/ (default: the shipped maps)")
     p.add_argument("--steps", type=int, default=300, help="steps per run (default 300)")
     p.add_argument("--repeat", type=int, default=5, help="runs per case, the best is kept (default 5)")
+    p.add_argument("--digest", action="store_true",
+                   help="time nothing: print a digest of every step of a fixed set of episodes (compare it before "
+                        "and after a speed change: equal digests, no decision changed)")
+    p.add_argument("--digest-seeds", type=int, default=6, metavar="N",
+                   help="seeds per test-map case of --digest (default 6)")
+    p.add_argument("--digest-sakae-steps", type=int, default=60, metavar="N",
+                   help="steps of --digest's Sakae episode (default 60; 0 leaves it out)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -146,6 +156,8 @@ def run(args: argparse.Namespace) -> int:
 
     maps = Path(args.maps) if args.maps else shipped_maps_dir()
     steps, repeat = args.steps, args.repeat
+    if args.digest:
+        return _print_digests(maps, args)
 
     def say(msg: str) -> None:
         if not args.json:
@@ -193,11 +205,15 @@ def run(args: argparse.Namespace) -> int:
                           early_termination=False, perception=mode, perception_config=test_cfg.perception)
             for mode in ("omniscient", "los")}
     best: dict[str, dict[str, float]] = {}
+    totals: dict[str, list[float]] = {mode: [] for mode in envs}
     for _ in range(repeat):  # alternate, so a change of machine load hits both figures alike
         for mode, env in envs.items():
             e = _episode(env, "adf", steps, 1)
+            totals[mode].append(e["total_s"])
             if mode not in best or e["total_s"] < best[mode]["total_s"]:
                 best[mode] = e
+    for mode in envs:  # beside the best run, the median one: what a loaded machine gives most of the time
+        best[mode]["total_median_s"] = float(np.median(totals[mode]))
     out["test_episode_2_brigades"] = best["omniscient"]
     out["test_episode_2_brigades_los"] = best["los"]
 
@@ -247,6 +263,8 @@ def run(args: argparse.Namespace) -> int:
         e = out[key]
         print(title)
         row("whole episode", e["total_s"])
+        if "total_median_s" in e:
+            row("whole episode, median run", e["total_median_s"])
         print(f"    {'CPU time of this process':<42} {e['cpu_s']:8.4f} s")
         for part in ("fire", "env", "tactics", "decision"):
             share = e[f"{part}_s"] / e["total_s"]
@@ -261,6 +279,24 @@ def run(args: argparse.Namespace) -> int:
           f"{TARGET_TEST_EPISODE_LOS_S} s {ok[t['test_episode_los_ok']]}; "
           f"{t['test_episode_los_vs_omniscient']:.2f}× the omniscient episode "
           f"(CPU time {t['test_episode_los_cpu_vs_omniscient']:.2f}×)")
+    return 0
+
+
+def _print_digests(maps: Path, args: argparse.Namespace) -> int:
+    from sim_lite.gml import MapError
+    from tools.bench_sim_digest import episode_digests
+
+    if args.digest_seeds < 1 or args.digest_sakae_steps < 0:
+        raise UsageError("--digest-seeds must be at least 1 and --digest-sakae-steps at least 0")
+    try:
+        digests = episode_digests(maps, seeds=args.digest_seeds, sakae_steps=args.digest_sakae_steps)
+    except MapError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"digest_seeds": args.digest_seeds, "digests": digests}, sort_keys=True))
+        return 0
+    for name, digest in digests.items():
+        print(f"{digest}  {name}")
     return 0
 
 
