@@ -128,11 +128,7 @@ def time_steps(path: Path, make_policy: Callable[[], object], passes: int = 5) -
                 t0 = clock()
                 parse(payload)
                 t1 = clock()
-                sense = decode_message(payload)
-                world.merge_sense(sense)
-                action = brigade.decide(sense.time)
-                if action is not None:
-                    encode_message(to_message(action, brigade.id, sense.time))
+                sense = _agent_step(world, brigade, payload)
                 t2 = clock()
                 bare.append(t1 - t0)
                 agent.append(t2 - t1)
@@ -170,14 +166,20 @@ def _cold_pass(ok: KAConnectOK, senses: list[bytes], make_policy: Callable[[], o
     for payload in senses:
         clear_change_memo()
         t0 = clock()
-        sense = decode_message(payload)
-        world.merge_sense(sense)
-        action = brigade.decide(sense.time)
-        if action is not None:
-            encode_message(to_message(action, brigade.id, sense.time))
+        _agent_step(world, brigade, payload)
         out.append(clock() - t0)
     clear_change_memo()
     return out
+
+
+def _agent_step(world: WorldModel, brigade: Brigade, payload: bytes) -> KASense:
+    """What the agent does with one KASense: decode it, merge it, decide, encode the command."""
+    sense = decode_message(payload)
+    world.merge_sense(sense)
+    action = brigade.decide(sense.time)
+    if action is not None:
+        encode_message(to_message(action, brigade.id, sense.time))
+    return sense
 
 
 def time_world_build(name: str, ok_payload: bytes, repeats: int = 5) -> BuildTiming:
