@@ -581,8 +581,9 @@ class MapConfig:
 
 
 def read_map_config(map_dir: str | Path) -> MapConfig:
-    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps`, the score function and
-    `perception.los.*` of an RCRS map directory; defaults (`FireConfig()`, λ 0, 300 steps) where a file or key is missing."""
+    """`fire.*` limits (resq-fire.cfg), `ignition.random.lambda`, `kernel.timesteps`, the score function,
+    `perception.los.*` and the radio team's channel noise (comms.cfg) of an RCRS map directory; defaults
+    (`FireConfig()`, λ 0, 300 steps, no noise) where a file or key is missing."""
     cfg = Path(map_dir) / "config"
     keys = read_cfgs(cfg / name for name in ("kernel.cfg", "resq-fire.cfg", "ignition.cfg", "score.cfg"))
 

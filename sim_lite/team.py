@@ -3,8 +3,10 @@
 sim_lite makes no decision of its own. This adapter turns what the team knows after a step (the team's
 `FireView` with `last_seen`, every brigade's area, position and water) and a strategy into one
 `agent.tactics` command per brigade, with one `tactics.Memory` per brigade and one `tactics.TeamBoard` for
-the team: one belief and one board, as the live agent's `connect --team shared` plays. The rules both worlds
-need (chooser, refill threshold, refill places, rests) are `agent.team`'s.
+the team: one belief and one board, as the live agent's `connect --team shared` plays. `RadioTeam` plays
+`connect --team radio`: one belief and one board per brigade, filled from its own sight and from what its
+mates said a step earlier. The rules both worlds need (chooser, refill threshold, refill places, rests) are
+`agent.team`'s.
 
 The `TacticalMap` (vantages, lookouts, line of sight) is built per episode from parts made once per city and
 kept while the city lives: the path module (`RoadGraph.area_graph`, node k = area index k, and the routes the
@@ -136,7 +138,14 @@ class RadioNoise:
             base = f"comms.channels.{channel}.noise.{kind}.{name}"
             if str(config.get(f"{base}.use", "no")).strip().lower() not in ("yes", "true"):
                 return 0.0
-            return float(config.get(f"{base}.p", 0.0))
+            raw = config.get(f"{base}.p", "0")
+            try:
+                value = float(raw)
+            except ValueError:
+                raise ValueError(f"{base}.p={raw!r} is not a number") from None
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{base}.p={raw!r} is not a probability (0-1)")
+            return value
 
         return cls(failure=p("input", "failure"), dropout=p("output", "dropout"))
 

@@ -42,3 +42,16 @@ def test_the_test_maps_radio_noise(maps_dir):
     assert comms["comms.channels.1.bandwidth"] == "1024"
     noise = read_map_config(maps_dir / "test").radio_noise
     assert (noise.failure, noise.dropout) == (0.1, 0.05)
+
+
+def test_a_bad_noise_probability_is_named():
+    import pytest
+
+    from sim_lite.team import RadioNoise
+
+    on = {"comms.channels.1.noise.input.failure.use": "yes"}
+    with pytest.raises(ValueError, match=r"comms\.channels\.1\.noise\.input\.failure\.p='lots' is not a number"):
+        RadioNoise.from_config({**on, "comms.channels.1.noise.input.failure.p": "lots"}, 1)
+    with pytest.raises(ValueError, match="not a probability"):
+        RadioNoise.from_config({**on, "comms.channels.1.noise.input.failure.p": "1.5"}, 1)
+    assert RadioNoise.from_config({"comms.channels.1.noise.input.failure.p": "0.3"}, 1).failure == 0.0  # not used
