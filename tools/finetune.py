@@ -165,7 +165,7 @@ class RunSettings:
     timesteps: int | None
     qtable_in: str  # absolute path of the starting table
     qtable_in_sha256: str
-    team: str = "radio"  # `agent.client.TEAM_MODES` (state files from before the option played radio)
+    team: str = "radio"  # `agent.team.TEAM_MODES` (state files from before the option played radio)
 
     def differences(self, other: RunSettings) -> list[str]:
         return [f"{k}: state has {v!r}, now {getattr(other, k)!r}"
@@ -621,7 +621,7 @@ class LiveEpisode:
     run_root: Path
     scenario: Path | None = None
     brigades: int | str = "all"
-    team: str = "radio"  # agent.client.TEAM_MODES: each brigade its own world and the radio, or one shared world
+    team: str = "radio"  # agent.team.TEAM_MODES: each brigade its own world and the radio, or one shared world
     think_time_ms: int | None = None
     timesteps: int | None = None
     stall_timeout: float = 60.0
