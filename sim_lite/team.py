@@ -99,25 +99,30 @@ class SharedTeam:
             self.last = [None] * n
             return list(self.last)
         last_seen = view.last_seen if view.last_seen is not None else np.full(view.static.n_buildings, view.time)
-        refuges = list(zip(self._refuge_ids, view.fieryness[self._refuge_idx].tolist(), strict=True))
-        hydrants = self._hydrants
-        out: list[tactics.Command | None] = []
-        for k, bid in enumerate(self.ids):
-            xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
-            mem = self.memories[k]
+        refuges = self._refuges(view)
+        self.last = [self._play(k, view, last_seen, self.board, refuges, areas) for k in range(n)]
+        return list(self.last)
 
-            def decide(k: int = k, bid: int = bid, xy: tuple[float, float] = xy, mem=mem) -> tactics.Command:
-                situation = tactics.Situation(
-                    map=self.map, view=view, last_seen=last_seen, time=view.time,
-                    me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
-                    memory=mem, board=self.board, chooser=self.choosers[k], refill_threshold=self.threshold,
-                    refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
-                )
-                return tactics.decide(situation)
+    def _refuges(self, view: FireView) -> list[tuple[int, int]]:
+        """(refuge id, fieryness) as `view` believes them, for `team_rules.refill_places`."""
+        return list(zip(self._refuge_ids, view.fieryness[self._refuge_idx].tolist(), strict=True))
 
-            out.append(team_rules.play(self.strategy, mem, step, xy, decide))
-        self.last = out
-        return list(out)
+    def _play(self, k: int, view: FireView, last_seen: np.ndarray, board: tactics.TeamBoard,
+              refuges: list[tuple[int, int]], areas: Sequence[int], heard_late: bool = False) -> tactics.Command:
+        """Brigade k's command on `view` and `board` (its team's, or its own in a radio team)."""
+        bid, mem = self.ids[k], self.memories[k]
+        xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
+
+        def decide() -> tactics.Command:
+            return tactics.decide(tactics.Situation(
+                map=self.map, view=view, last_seen=last_seen, time=view.time,
+                me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
+                memory=mem, board=board, chooser=self.choosers[k], refill_threshold=self.threshold,
+                refill_places=team_rules.refill_places(refuges, self._hydrants, areas[:k]), team_size=len(self.ids),
+                heard_late=heard_late,
+            ))
+
+        return team_rules.play(self.strategy, mem, view.time + 1, xy, decide)
 
 
 @dataclass(frozen=True)
@@ -230,27 +235,10 @@ class RadioTeam(SharedTeam):
             return list(self.last)
         self._said = [(t, seen[k], view.fieryness[seen[k]].copy(), view.temperature[seen[k]].copy())
                       for k in range(n)]
-        refuges_idx = self._refuge_idx
-        hydrants = self._hydrants
         out: list[tactics.Command | None] = []
-        for k, bid in enumerate(self.ids):
-            xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
-            mem = self.memories[k]
+        for k in range(n):
             own = replace(view, fieryness=self.fieryness[k].copy(), temperature=self.temperature[k].copy(),
                           last_seen=self.last_seen[k].copy())
-            refuges = list(zip(self._refuge_ids, own.fieryness[refuges_idx].tolist(), strict=True))
-
-            def decide(k: int = k, bid: int = bid, xy: tuple[float, float] = xy, mem=mem, own=own,
-                       refuges=refuges) -> tactics.Command:
-                situation = tactics.Situation(
-                    map=self.map, view=own, last_seen=own.last_seen, time=t,
-                    me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
-                    memory=mem, board=self.boards[k], chooser=self.choosers[k], refill_threshold=self.threshold,
-                    refill_places=team_rules.refill_places(refuges, hydrants, areas[:k]), team_size=n,
-                    heard_late=True,
-                )
-                return tactics.decide(situation)
-
-            out.append(team_rules.play(self.strategy, mem, step, xy, decide))
+            out.append(self._play(k, own, own.last_seen, self.boards[k], self._refuges(own), areas, heard_late=True))
         self.last = out
         return list(out)

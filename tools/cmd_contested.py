@@ -185,9 +185,12 @@ def run_expert(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     finally:
         status.end()
+    from tools.experiments import episodes_needed
+
     rows = [r.to_json() for r in got]
-    faster = sum(1 for r in rows if _sooner(r["converged_at"]["expert"], r["converged_at"]["newbie"]))
-    slower = sum(1 for r in rows if _sooner(r["converged_at"]["newbie"], r["converged_at"]["expert"]))
+    needed = [{w: episodes_needed(r["converged_at"][w], args.episodes) for w in ("expert", "newbie")} for r in rows]
+    faster = sum(1 for n in needed if n["expert"] < n["newbie"])
+    slower = sum(1 for n in needed if n["expert"] > n["newbie"])
     if args.json:
         print(json.dumps({"family": args.family, "seeds": rows, "expert_faster": faster, "expert_slower": slower}))
         return 0
@@ -200,11 +203,6 @@ def run_expert(args: argparse.Namespace) -> int:
               f"| {_episode(cn)} |")
     print(f"expert sooner on {faster} of {len(rows)} seeds, later on {slower}")
     return 0
-
-
-def _sooner(a: int | None, b: int | None) -> bool:
-    """Did a run converging at episode `a` converge sooner than one at `b` (None: not within the budget)?"""
-    return a is not None and (b is None or a < b)
 
 
 def _episode(at: int | None) -> str:

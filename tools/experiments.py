@@ -268,7 +268,12 @@ def expert_vs_newbie(
 
 def episodes_to_converge(run: Run, budget: int) -> int:
     """`Run.converged_at`, with a learner that never converged counted as budget + 1 (it needs more)."""
-    return run.converged_at if run.converged_at is not None else budget + 1
+    return episodes_needed(run.converged_at, budget)
+
+
+def episodes_needed(converged_at: int | None, budget: int) -> int:
+    """An episode of convergence, None (never, within `budget` episodes) counted as budget + 1."""
+    return converged_at if converged_at is not None else budget + 1
 
 
 @dataclass

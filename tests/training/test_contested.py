@@ -334,7 +334,7 @@ def test_the_shipped_kinds_table_guards_civilians_only_where_a_fire_is_near_them
 def test_expert_vs_newbie_checkpoints_both_learners_on_the_same_cases(capsys):
     from agent.decision.policy import QPolicy
     from agent.decision.qtable import QTable
-    from tools.cmd_contested import _sooner
+    from tools.experiments import episodes_needed
 
     short = dataclasses.replace(KINDS, steps=30)
     expert = QTable.zeros(default_action=2)  # plays nearest to centre everywhere: not the newbie's default
@@ -346,6 +346,10 @@ def test_expert_vs_newbie_checkpoints_both_learners_on_the_same_cases(capsys):
     assert cps["newbie"][0][1] == pytest.approx(contested.score_policy(QPolicy(QTable.zeros()), check).mean())
     assert expert.visits.sum() == 0  # the expert table itself is not trained, a copy is
     assert set(got[0].to_json()["converged_at"]) == {"expert", "newbie"}
-    assert _sooner(0, None) and _sooner(25, 50) and not _sooner(None, 0) and not _sooner(50, 50)
+    def sooner(a, b):  # how run_expert counts a seed on which the expert converged sooner (budget 50)
+        return episodes_needed(a, 50) < episodes_needed(b, 50)
+
+    assert sooner(0, None) and sooner(25, 50) and not sooner(None, 0) and not sooner(50, 50)
+    assert not sooner(None, None)
     assert main(["experiment", "contested-expert-vs-newbie", "--episodes", "0", "--json"]) == 2
     assert "must be ≥ 1" in capsys.readouterr().err
