@@ -281,6 +281,10 @@ class TacticalMap:
         self.lookout_building = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
         self.lookout_pos = {int(k): i for i, k in enumerate(cand)}
         self.lookout_xy = graph.xy[self.lookouts] if cand else np.zeros((0, 2))
+        self.lookout_x = self.lookout_xy[:, 0].copy()  # columns: the patrol's distances in few array operations
+        self.lookout_y = self.lookout_xy[:, 1].copy()
+        #: Per start area, the lookouts a patrol weighs by path length: (lookout positions, steps of travel).
+        self.local_lookouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # Outgoing edges with their lengths, for the bounded searches of the patrol.
         self._out: list[list[tuple[int, float]]] = [[] for _ in range(n)]
         for v, incoming in enumerate(graph._incoming):
@@ -778,18 +782,22 @@ def _patrol(s: Situation, here: int) -> Command:
     if station:  # everything seen just now: stand where we see the most that no mate sees
         value = np.bincount(tm.lookout_row, weights=_coverage_weights(s)[tm.lookout_building],
                             minlength=tm.lookouts.size)
-    xy = tm.graph.xy[here] if s.me.xy is None else np.asarray(s.me.xy, dtype=np.float64)
-    steps = DETOUR * np.hypot(*(tm.lookout_xy - xy).T) / TRAVEL_MM_PER_STEP
+    x, y = map(float, tm.graph.xy[here] if s.me.xy is None else s.me.xy)
+    dx, dy = tm.lookout_x - x, tm.lookout_y - y
+    steps = DETOUR * np.hypot(dx, dy) / TRAVEL_MM_PER_STEP
     dist, prev = tm.reach(here, LOCAL_REACH_STEPS * TRAVEL_MM_PER_STEP)
-    local = [(tm.lookout_pos[k], d) for k, d in dist.items() if k in tm.lookout_pos]
-    for pos, d in local:
-        steps[pos] = d / TRAVEL_MM_PER_STEP
+    local = tm.local_lookouts.get(here)
+    if local is None:
+        near = [(tm.lookout_pos[k], d) for k, d in dist.items() if k in tm.lookout_pos]
+        local = tm.local_lookouts[here] = (np.array([p for p, _ in near], dtype=np.int64),
+                                           np.array([d for _, d in near], dtype=np.float64) / TRAVEL_MM_PER_STEP)
+    steps[local[0]] = local[1]
     score = value / (1.0 + steps)
-    mates = np.array([st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None], dtype=np.float64)
-    if mates.size:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
-        d_me = np.einsum("ij,ij->i", tm.lookout_xy - xy, tm.lookout_xy - xy)
-        d_mate = ((tm.lookout_xy[:, None, :] - mates.reshape(-1, 2)[None, :, :]) ** 2).sum(axis=2).min(axis=1)
-        score[d_mate < d_me] *= MATES_LOOKOUT_FACTOR
+    mates = [st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None]
+    if mates:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
+        m = np.array(mates, dtype=np.float64).reshape(-1, 2)
+        mx, my = tm.lookout_x[:, None] - m[:, 0], tm.lookout_y[:, None] - m[:, 1]
+        score[(mx * mx + my * my).min(axis=1) < dx * dx + dy * dy] *= MATES_LOOKOUT_FACTOR
     if here in tm.lookout_pos and not station:
         score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
     best = int(np.argmax(score))
