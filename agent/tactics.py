@@ -458,7 +458,7 @@ class TacticalMap:
         if not self.hopeless:
             return view
         idx = np.fromiter(self.hopeless, dtype=np.int64)
-        if not on_fire(view.fieryness[idx]).any():
+        if not np.count_nonzero(on_fire(view.fieryness[idx])):
             return view
         fier = view.fieryness.copy()
         fier[idx] = UNBURNT
@@ -647,7 +647,7 @@ def _choose_without(s: Situation, view: FireView, masked: np.ndarray) -> int | N
     """The strategy asked again with the `masked` fires hidden; None when no fire is left."""
     fier = view.fieryness.copy()
     fier[masked] = UNBURNT
-    if not on_fire(fier).any():
+    if not np.count_nonzero(on_fire(fier)):
         return None
     return s.chooser.choose(replace(view, fieryness=fier))
 
@@ -771,14 +771,14 @@ def _patrol(s: Situation, here: int) -> Command:
     goal = tm.area_index(mem.goal)
     if goal is not None and goal != here:
         keep = _stale_weights(s, yield_to=lambda mate: mate < s.me.id)
-        if keep[tm.sight.sees(goal)].sum() > 0:
+        if np.count_nonzero(keep[tm.sight.sees(goal)]):  # weights are never negative: a sum > 0
             path = _follow(s, here, goal)
             if path is not None and len(path) > 1:
                 return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
     weight = _stale_weights(s)
     mem.goal = None
     value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
-    station = not (value > 0).any()
+    station = not np.count_nonzero(value)  # the weights are never negative
     if station:  # everything seen just now: stand where we see the most that no mate sees
         value = np.bincount(tm.lookout_row, weights=_coverage_weights(s)[tm.lookout_building],
                             minlength=tm.lookouts.size)
@@ -795,12 +795,17 @@ def _patrol(s: Situation, here: int) -> Command:
     score = value / (1.0 + steps)
     mates = [st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None]
     if mates:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
-        m = np.array(mates, dtype=np.float64).reshape(-1, 2)
-        mx, my = tm.lookout_x[:, None] - m[:, 0], tm.lookout_y[:, None] - m[:, 1]
-        score[(mx * mx + my * my).min(axis=1) < dx * dx + dy * dy] *= MATES_LOOKOUT_FACTOR
+        if len(mates) == 1:  # one mate: no 2-D arrays
+            mx, my = tm.lookout_x - float(mates[0][0]), tm.lookout_y - float(mates[0][1])
+            d_mate = mx * mx + my * my
+        else:
+            m = np.array(mates, dtype=np.float64).reshape(-1, 2)
+            mx, my = tm.lookout_x[:, None] - m[:, 0], tm.lookout_y[:, None] - m[:, 1]
+            d_mate = (mx * mx + my * my).min(axis=1)
+        score[d_mate < dx * dx + dy * dy] *= MATES_LOOKOUT_FACTOR
     if here in tm.lookout_pos and not station:
         score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
-    best = int(np.argmax(score))
+    best = int(score.argmax())
     if score[best] <= 0:
         return _post(s, "rest", None, Rest("nothing reachable to search"))
     target = int(tm.lookouts[best])
@@ -843,9 +848,13 @@ def _mask_mates_view(s: Situation, weight: np.ndarray, yield_to: Callable[[int],
     """Zero what mates see from where they stand, and from where they head (only the mates we `yield_to`,
     if given)."""
     tm = s.map
-    areas = [a for mate, st in s.board.mates(s.me.id, s.time)
-             for a in ((st.goal if yield_to is None or yield_to(mate) else None), tm.area_index(st.area))
-             if a is not None]
+    index = tm.graph.index
+    areas = []
+    for mate, st in s.board.mates(s.me.id, s.time):
+        if st.goal is not None and (yield_to is None or yield_to(mate)):
+            areas.append(st.goal)
+        if st.area is not None and (a := index.get(int(st.area))) is not None:
+            areas.append(a)
     if len(areas) > 8:  # a big team: one gather
         weight[tm.sight.sees_any(areas)] = 0.0
         return
@@ -864,15 +873,15 @@ def _stale_weights(s: Situation, yield_to: Callable[[int], bool] | None = None) 
         _mask_mates_view(s, weight, yield_to)
         return weight
     seen = s.last_seen
-    age = (s.time - seen).astype(np.float64)
-    age[seen < 0] = STALE_CAP + REVISIT_STEPS
+    # Steps unseen beyond REVISIT_STEPS, capped (never seen: the cap); whole numbers, so exact in float64.
+    age = float(s.time - REVISIT_STEPS) - seen
+    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
+    weight[seen < 0] = STALE_CAP
     # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
     # the near streets that re-age every few steps.
-    age -= REVISIT_STEPS
-    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
     weight *= weight
     fier = s.view.fieryness
-    burning = np.flatnonzero(on_fire(fier))
+    burning = on_fire(fier).nonzero()[0]
     if burning.size:  # fires spread to their neighbours: look there first
         st = tm.static
         near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
