@@ -378,17 +378,39 @@ def precompute(
 
 
 def fieryness_of(t, fuel, f0, watered, inflammable, t_ign) -> np.ndarray:
-    """Fieryness codes (§1.6), rules evaluated top to bottom; non-inflammable buildings are always 0.
+    """Fieryness codes (§1.6), rules evaluated top to bottom; non-inflammable buildings are always 0."""
+    conditions = np.empty((_CONDITIONS, np.shape(fuel)[0]), dtype=bool)
+    return _fieryness_codes(conditions, t, fuel, f0, FUEL_HIGH * f0, FUEL_LOW * f0, watered, inflammable, t_ign)
 
-    The rules as nested choices (no masked assignments: the env asks for the codes every step)."""
-    high = fuel >= FUEL_HIGH * f0
-    low = fuel >= FUEL_LOW * f0
-    has_fuel = fuel > 0
+
+def _fieryness_rules(high, low, has_fuel, full, hot, watered, inflammable) -> np.ndarray:
+    """The §1.6 rules, top to bottom, on the seven conditions they test (fuel ≥ 66 % and ≥ 33 % of the
+    initial fuel, fuel left, fuel untouched, temperature ≥ ignition, watered, inflammable)."""
     out = np.where(high, MINOR_DAMAGE, np.where(low, MODERATE_DAMAGE, np.where(has_fuel, SEVERE_DAMAGE, BURNT_OUT)))
-    out = np.where(fuel == f0, np.where(watered, WATER_DAMAGE, UNBURNT), out)
+    out = np.where(full, np.where(watered, WATER_DAMAGE, UNBURNT), out)
     burning = np.where(high, HEATING, np.where(low, CODE_BURNING, INFERNO))
-    out = np.where((t >= t_ign) & has_fuel, burning, out)
+    out = np.where(hot & has_fuel, burning, out)
     return np.where(inflammable, out, UNBURNT).astype(np.int64, copy=False)
+
+
+# The code depends on the seven conditions alone: the rules are evaluated once on every combination, and a
+# building's code is looked up by its conditions' bits (three array operations instead of a dozen per step).
+_CONDITIONS = 7
+_CODE_TABLE = _fieryness_rules(*((np.arange(1 << _CONDITIONS)[None, :] >> np.arange(_CONDITIONS)[:, None]) & 1 == 1))
+
+
+def _fieryness_codes(conditions, t, fuel, f0, high_fuel, low_fuel, watered, inflammable, t_ign) -> np.ndarray:
+    """`fieryness_of` with the band edges ``FUEL_HIGH * f0`` and ``FUEL_LOW * f0`` given (a model keeps them),
+    its conditions written into `conditions` (bool [7, N], rows in `_fieryness_rules`' order)."""
+    high, low, has_fuel, full, hot, wet, infl = conditions
+    np.greater_equal(fuel, high_fuel, out=high)
+    np.greater_equal(fuel, low_fuel, out=low)
+    np.greater(fuel, 0, out=has_fuel)
+    np.equal(fuel, f0, out=full)
+    np.greater_equal(t, t_ign, out=hot)
+    np.copyto(wet, watered)
+    np.copyto(infl, inflammable)
+    return _CODE_TABLE.take(np.packbits(conditions, axis=0, bitorder="little")[0])
 
 
 class FireModel:
@@ -419,6 +441,8 @@ class FireModel:
         volume = city.ground_area.astype(np.float64) * city.floors * p.floor_height
         self.capacity = volume * c_mat
         self.initial_fuel = volume * rho
+        self._high_fuel, self._low_fuel = FUEL_HIGH * self.initial_fuel, FUEL_LOW * self.initial_fuel  # §1.6 bands
+        self._conditions = np.empty((_CONDITIONS, n), dtype=bool)  # scratch of `fieryness`
         self.ignition_temperature = t_ign
         self.inflammable = city.inflammable.copy()
         self._has_capacity = self.capacity > 0
@@ -437,6 +461,7 @@ class FireModel:
         self._pair_coef = (p.air_to_building_flow * p.cell_size * pre.pair_fraction[keep]).astype(AIR_DTYPE)
         self._inv_cell_capacity = AIR_DTYPE(1.0 / (p.air_cell_heat_capacity * p.cell_size))
         self._pair_seg, self._pair_seg_b = _segments(self._pair_b)
+        self._pair_every = np.array_equal(self._pair_seg_b, np.arange(n))  # a segment per building, in order
         # Air lives in a zero-bordered (nx+2)×(ny+2) array: the border is the off-grid zero padding.
         self.nx, self.ny = pre.nx, pre.ny
         self._pad = np.zeros((self.nx + 2, self.ny + 2), dtype=AIR_DTYPE)
@@ -468,6 +493,7 @@ class FireModel:
         order = np.argsort(pre.link_dst, kind="stable")
         self._link_src, self._link_w = pre.link_src[order], pre.link_weight[order]
         self._link_seg, self._link_seg_b = _segments(pre.link_dst[order])
+        self._link_every = np.array_equal(self._link_seg_b, np.arange(n))
         self.reset()
 
     # ----------------------------------------------------------------------------------------------- state
@@ -499,10 +525,13 @@ class FireModel:
 
     @property
     def fieryness(self) -> np.ndarray:
-        return fieryness_of(
+        return _fieryness_codes(
+            self._conditions,
             self.temperature,
             self.fuel,
             self.initial_fuel,
+            self._high_fuel,
+            self._low_fuel,
             self.watered,
             self.inflammable,
             self.ignition_temperature,
@@ -524,10 +553,11 @@ class FireModel:
         """One fire-simulator cycle (§1.5 steps 2–8). `water`: int [N] delivered to each building now."""
         if water is not None:
             water = np.asarray(water)
-            got = water > 0
-            if got.any():
-                self.water += water.astype(np.int64)
-                self.watered |= got
+            if np.count_nonzero(water):  # most steps deliver none: one test (count_nonzero: no .any() wrapper)
+                got = water > 0
+                if np.count_nonzero(got):
+                    self.water += water.astype(np.int64)
+                    self.watered |= got
         self._burn()
         self._cool()
         self._diffuse()
@@ -543,7 +573,7 @@ class FireModel:
         mask = t >= self.ignition_temperature
         mask &= self._burnable
         mask &= fuel > 0
-        idx = np.flatnonzero(mask)
+        idx = mask.nonzero()[0]
         if idx.size == 0:
             return
         f0 = self.initial_fuel[idx]
@@ -551,16 +581,17 @@ class FireModel:
             g = self.rng.normal(p.burn_rate_mean, p.burn_rate_sd, idx.size)
         else:
             g = p.burn_rate_mean
-        frac = np.maximum(p.min_burn_fraction, t[idx] / 1000.0 * (fuel[idx] / f0) * g)
-        burnt = np.minimum(fuel[idx], f0 * frac)
+        left = fuel[idx]
+        frac = np.maximum(p.min_burn_fraction, t[idx] / 1000.0 * (left / f0) * g)
+        burnt = np.minimum(left, f0 * frac)
         e[idx] += burnt
-        fuel[idx] -= burnt
+        fuel[idx] = left - burnt
 
     def _cool(self) -> None:
         """Water cooling pass (§1.5 step 4): integer water, surplus kept for later passes."""
-        if not self.water.any():
+        if not np.count_nonzero(self.water):
             return
-        idx = np.flatnonzero((self.water > 0) & (self.energy > 0))
+        idx = ((self.water > 0) & (self.energy > 0)).nonzero()[0]
         if idx.size == 0:
             return
         if idx.size <= SCALAR_COOL_MAX:
@@ -680,13 +711,17 @@ class FireModel:
         Cells colder than NEGLIGIBLE_HEAT afterwards are set to 0; such a cell can only lie outside the
         remembered box if a building barely warmer than ambient heated it.
         """
-        if self._box is None and not self.energy.any():
+        if self._box is None and not np.count_nonzero(self.energy):
             return
         t_b = (self.energy * self._inv_cap).astype(AIR_DTYPE)
         t_c = self._air_flat[self._pair_pad]
         q = t_c - t_b[self._pair_b]
         q *= self._pair_coef
-        self.energy[self._pair_seg_b] += np.add.reduceat(q, self._pair_seg, dtype=np.float64)
+        gained = np.add.reduceat(q, self._pair_seg, dtype=np.float64)
+        if self._pair_every:  # the same sums, added without a gather and scatter
+            self.energy += gained
+        else:
+            self.energy[self._pair_seg_b] += gained
         q *= self._inv_cell_capacity  # now the cell's temperature change
         t_c -= q
         t_c[t_c < NEGLIGIBLE_HEAT] = 0.0
@@ -709,7 +744,11 @@ class FireModel:
         r *= self._rad_coef
         np.minimum(e, r, out=r)  # energies are never negative, so cold buildings give r = 0
         if self._link_w.size:
-            e[self._link_seg_b] += np.add.reduceat(self._link_w * r[self._link_src], self._link_seg)
+            received = np.add.reduceat(self._link_w * r[self._link_src], self._link_seg)
+            if self._link_every:
+                e += received
+            else:
+                e[self._link_seg_b] += received
         e -= r
 
 

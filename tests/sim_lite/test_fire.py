@@ -340,6 +340,25 @@ def test_fieryness_codes_follow_the_rules_in_order_on_every_band_edge() -> None:
         assert np.array_equal(got, _fieryness_rules_in_order(t, fuel, f0, watered, inflammable, t_ign))
 
 
+def test_sums_added_whole_give_the_bits_of_the_gather_and_scatter() -> None:
+    """Where every building has air cells and radiation links, the exchange and radiation sums are added to
+    the energies in one operation; per building through its index they give the same bits."""
+    city = box_city([Box(i * 14000.0, j * 14000.0, 10, floors=1 + i, code=j) for i in range(3) for j in range(2)])
+    whole, indexed = model(city, seed=5), model(city, seed=5)
+    assert whole._pair_every and whole._link_every
+    indexed._pair_every = indexed._link_every = False
+    for m in (whole, indexed):
+        m.ignite([0, 4])
+    for step in range(80):
+        water = np.zeros(whole.n, dtype=np.int64)
+        water[step % whole.n] = 400 * (step % 3)
+        whole.step(water)
+        indexed.step(water)
+        for a, b in ((whole.energy, indexed.energy), (whole.fuel, indexed.fuel), (whole.air, indexed.air)):
+            assert a.tobytes() == b.tobytes()
+    assert (whole.fieryness[[1, 2, 3, 5]] > 0).all()  # the fire spread from 0 and 4 to every other building
+
+
 def test_cooling_building_by_building_gives_the_bits_of_the_array_pass() -> None:
     """`_cool_each` (a few watered buildings) against `_cool_all` on random states: the same energies and
     water, bit for bit, on buildings on fire, merely warm, not inflammable, without fuel, with too little water
