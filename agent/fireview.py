@@ -226,4 +226,4 @@ class FireView:
 
     @property
     def has_fire(self) -> bool:
-        return bool(self.burning.any())
+        return np.count_nonzero(self.burning) > 0  # a C call, cheaper than .any() on small arrays

@@ -173,7 +173,7 @@ class Brigades:
         elif not path:
             return True  # nothing to walk
         # The own area alone and no point: to its centre.
-        waypoints = g.waypoints(here, nodes, end)
+        waypoints = g.iter_waypoints(here, nodes, end)
         x, y, node = walk_waypoints(float(self.xy[b, 0]), float(self.xy[b, 1]), here, waypoints, self.speed[b])
         self.xy[b, 0], self.xy[b, 1] = x, y
         self.node[b] = node

@@ -179,12 +179,12 @@ class Civilians:
     def step(self, rng: np.random.Generator, fieryness_prev: np.ndarray) -> None:
         """Fire injuries (paper) and progression for one step; `fieryness_prev` is the state at t−1."""
         alive = self.hp > 0
-        if not alive.any():
+        if not np.count_nonzero(alive):  # count_nonzero: a C call, where .any() goes through Python
             return  # everyone is dead: nothing changes any more
         fire_era = self.profile == "paper"  # misc as it ran in the fire era, before 2021
         if fire_era:
             f = np.asarray(fieryness_prev)[self._safe]
-            idx = np.flatnonzero(alive & self.in_building & on_fire(f))
+            idx = (alive & self.in_building & on_fire(f)).nonzero()[0]
             if idx.size:
                 level = np.searchsorted(self._fire_cum, rng.random(idx.size), side="right")
                 self.d[idx, FIRE] += self._fire_amounts[level]
@@ -193,16 +193,17 @@ class Civilians:
             progress = alive & ~self.in_refuge  # head: a refuge civilian outside beds/queues is frozen
         d = self.d
         active = (d > 0) & progress[:, None]
-        if not active.any():
+        if not np.count_nonzero(active):
             return  # nobody hurt: nothing progresses, no HP changes
         eps = rng.normal(self._mu, self._sd, size=d.shape)
         d = np.where(active, d + self._k * d * d + self._l + eps, d)
         dmg = np.floor(d.sum(axis=1) + 0.5).astype(np.int64)  # Java Math.round
         self.hp = np.where(progress, np.maximum(0, self.hp - np.maximum(dmg, 0)), self.hp)
-        if fire_era:
+        if fire_era and np.count_nonzero(self.in_refuge):
             d[self.in_refuge] = 0.0  # fire_era refuge: damage cleared after this step's loss
+            dmg = np.floor(d.sum(axis=1) + 0.5).astype(np.int64)
         self.d = d
-        self.damage = np.where(self.hp > 0, np.floor(d.sum(axis=1) + 0.5).astype(np.int64), 0)
+        self.damage = np.where(self.hp > 0, dmg, 0)
 
 
 # Civilians walk far slower than rescue agents: in the recorded test-map kernel runs (protocol/data/traces,

@@ -405,12 +405,12 @@ class FireEnv:
     def _fire_over(self) -> bool:
         if self._pending.size or self.ignition_params.random_lambda > 0 or self.time < self._last_scheduled:
             return False
-        if on_fire(self._fier).any():
+        if np.count_nonzero(on_fire(self._fier)):
             return False
         # The fire model's own per-building ignition temperatures (from the map's config); the constant only
         # serves fire models that do not expose them.
         t_ign = getattr(self.fire, "ignition_temperature", IGNITION_TEMPERATURE)
-        return not bool((self._temp >= t_ign)[self._inflammable].any())
+        return not np.count_nonzero((self._temp >= t_ign)[self._inflammable])
 
     def _perceive(self) -> None:
         """Fold this step's line-of-sight perception of every brigade into the team's beliefs."""
@@ -429,7 +429,7 @@ class FireEnv:
                 if hit is None:
                     hit = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
                 mask |= hit
-            seen_c = np.flatnonzero(mask)
+            seen_c = mask.nonzero()[0]
         self.belief.observe(self.time, seen_b, self._fier, self._temp, seen_c, civ.xy, civ.building, civ.hp,
                             civ.damage)
 
@@ -458,7 +458,7 @@ class FireEnv:
         """The team's beliefs after this step's perception (civilians: the ones seen so far, by id)."""
         self._perceive()
         bel, b = self.belief, self.brigades
-        known = np.flatnonzero(bel.civ_known)
+        known = bel.civ_known.nonzero()[0]
         return FireView(
             static=self.static,
             time=self.time,

@@ -103,6 +103,8 @@ def round_to_precision(values: np.ndarray, precision: int) -> np.ndarray:
     v = np.asarray(values, dtype=np.int64)
     if precision == 1:
         return v.copy()
+    if precision % 2 == 0:  # half up: the same multiple as below, in three operations instead of five
+        return (v + precision // 2) // precision * precision
     rem = v % precision
     return v - rem + np.where(rem >= precision // 2, precision, 0)
 
@@ -187,16 +189,15 @@ def _crossings(px: float, py: float, dx: np.ndarray, dy: np.ndarray, e: Edges, i
     return t, hit
 
 
-def _ray_edge_tables(e: Edges, dx: np.ndarray, dy: np.ndarray,
-                     length: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _ray_edge_tables(e: Edges, dx: np.ndarray, dy: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """What `_crossings` computes for a ray and an edge without the ray's start, for every edge × ray ([E, S]):
-    the cross product (1.0 where the two are parallel), whether they are not parallel, and that and a wall.
-    The same expressions as `_crossings`, so a cast from the tables gives its numbers bit for bit. Memory:
-    10 bytes per edge and ray (Sakae, 72 rays: 2.9 MB)."""
+    the cross product (1.0 where the two are parallel) and whether they are not parallel. The same expressions
+    as `_crossings`, so a cast from the tables gives its numbers bit for bit. Memory: 9 bytes per edge and ray
+    (Sakae, 72 rays: 2.6 MB)."""
     d = dx[:, None] * e.dy[None, :] - dy[:, None] * e.dx[None, :]
     ok = np.abs(d) > _PARALLEL * np.maximum(length[:, None] * e.length[None, :], 1e-300)
     d[~ok] = 1.0
-    return np.ascontiguousarray(d.T), np.ascontiguousarray(ok.T), np.ascontiguousarray((ok & e.wall[None, :]).T)
+    return np.ascontiguousarray(d.T), np.ascontiguousarray(ok.T)
 
 
 class LineOfSight:
@@ -211,7 +212,7 @@ class LineOfSight:
         self._ray_dx = np.sin(angles) * r
         self._ray_dy = np.cos(angles) * r
         self._ray_len = np.hypot(self._ray_dx, self._ray_dy)  # once, not at every cast
-        self._cross, self._crosses, self._crosses_wall = _ray_edge_tables(e, self._ray_dx, self._ray_dy, self._ray_len)
+        self._cross, self._crosses = _ray_edge_tables(e, self._ray_dx, self._ray_dy, self._ray_len)
         # Grid of r × r cells: edge k is listed in every cell its bounding box touches.
         self._cell = r
         lo_x = np.minimum(e.x1, e.x2)
@@ -271,11 +272,11 @@ class LineOfSight:
         d = self._cross[idx]
         t = (cx * ey - cy * ex)[:, None] / d
         u = (cx[:, None] * self._ray_dy - cy[:, None] * self._ray_dx) / d
-        meets = (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0)  # `hit` without the parallel test
+        hit = (t > 0.0) & (t <= 1.0) & (u >= 0.0) & (u <= 1.0) & self._crosses[idx]  # `_crossings`' hit
         # Per ray, the first wall (inf: none); an edge is seen where a ray meets it no farther than that.
-        stop = np.minimum.reduce(t, axis=0, where=meets & self._crosses_wall[idx], initial=np.inf)
-        seen = np.logical_or.reduce(t <= stop, axis=1, where=meets & self._crosses[idx], initial=False)
-        return np.flatnonzero(np.bincount(e.owner[idx[seen]]))  # the owners, sorted, once each
+        stop = np.minimum.reduce(t, axis=0, where=hit & e.wall[idx][:, None], initial=np.inf)
+        seen = np.logical_or.reduce(t <= stop, axis=1, where=hit, initial=False)
+        return np.bincount(e.owner[idx[seen]]).nonzero()[0]  # the owners, sorted, once each
 
     def buildings_seen(self, x: float, y: float) -> np.ndarray:
         """Sorted indices of the buildings a brigade at (x, y) sees (int64, read-only)."""
@@ -298,7 +299,7 @@ class LineOfSight:
         r = float(self.config.max_distance)
         inside = (np.abs(hx - x) <= r) & (np.abs(hy - y) <= r)
         out = np.zeros(hx.shape, dtype=bool)
-        cand = np.flatnonzero(inside)
+        cand = inside.nonzero()[0]
         if cand.size == 0:
             return out
         idx = self._near(x, y)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import weakref
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -79,14 +79,17 @@ class RoadGraph:
                   ) -> list[tuple[int, float, float]]:
         """The points a walk from area `here` through `nodes` heads for, with the area it is in on the way to
         each: the door into every next area, then the last area's centre (or `end`, a point in it)."""
+        return list(self.iter_waypoints(here, nodes, end))
+
+    def iter_waypoints(self, here: int, nodes: Sequence[int], end: tuple[float, float] | None = None
+                       ) -> Iterator[tuple[int, float, float]]:
+        """`waypoints` one at a time: a step's walk stops after the first few of a long path."""
         doors = self.doors
-        out: list[tuple[int, float, float]] = []
         prev = here
         for node in nodes:
-            out.append((prev, *doors[(prev, node)]))
+            yield (prev, *doors[(prev, node)])
             prev = node
-        out.append((prev, *(self._xy_list[prev] if end is None else end)))
-        return out
+        yield (prev, *(self._xy_list[prev] if end is None else end))
 
     def components(self) -> int:
         """Number of connected components, links taken both ways (1 for a well-formed city)."""
@@ -140,7 +143,7 @@ def _doors(city: City, rows: list[list[int]], xy: list[list[float]]) -> dict[tup
     return doors
 
 
-def walk_waypoints(x: float, y: float, area: int, waypoints: list[tuple[int, float, float]], budget: float
+def walk_waypoints(x: float, y: float, area: int, waypoints: Iterable[tuple[int, float, float]], budget: float
                    ) -> tuple[float, float, int]:
     """Walk from (x, y) in `area` through `waypoints` (area walked in, point) in straight lines for `budget` mm.
 
@@ -168,7 +171,7 @@ def follow_tree(graph: RoadGraph, nxt: list[int], x: float, y: float, area: int,
     while k >= 0 and len(nodes) < 64:  # a step never walks 64 areas; the cap bounds the list
         nodes.append(k)
         k = nxt[k]
-    return walk_waypoints(x, y, area, graph.waypoints(area, nodes), budget)
+    return walk_waypoints(x, y, area, graph.iter_waypoints(area, nodes), budget)
 
 
 _GRAPHS: weakref.WeakKeyDictionary[City, RoadGraph] = weakref.WeakKeyDictionary()

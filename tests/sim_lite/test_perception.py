@@ -124,6 +124,13 @@ def test_rounding_is_the_kernels_half_up() -> None:
     assert round_to_precision(v, 1).tolist() == v.tolist()
 
 
+def test_rounding_to_an_even_or_odd_precision_is_the_same_half_up_rule() -> None:
+    v = np.arange(-3000, 12001)
+    for p in (2, 3, 7, 50, 100, 999, 1000):
+        rem = v % p
+        assert np.array_equal(round_to_precision(v, p), v - rem + np.where(rem >= p // 2, p, 0)), p
+
+
 # ---- the recorded kernel runs ---------------------------------------------------------------------------
 
 
