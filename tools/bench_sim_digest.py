@@ -7,8 +7,8 @@ meant to make episodes faster: equal digests mean no decision and no perception 
 
 Cases: the bench's own test-map episode (two brigades, fires at 953 and 940, `adf`) with the omniscient view
 and with line of sight; the test map in the fire-era world (random ignitions, four brigades, walking
-civilians, several strategies) by line of sight, with the shared team and with the radio team; a short Sakae fire-era episode by line of sight (many
-brigades, perception over several grid cells).
+civilians, several strategies) by line of sight, with the shared team and with the radio team; short Sakae fire-era episodes by line of sight (many
+brigades, perception over several grid cells; one unless asked for more).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class Case:
     seeds: tuple[int, ...]
 
 
-def _cases(maps: Path, seeds: int, sakae_steps: int) -> list[Case]:
+def _cases(maps: Path, seeds: int, sakae_steps: int, sakae_seeds: int = 1) -> list[Case]:
     from sim_lite.env import FireEnv, read_map_config
     from sim_lite.fire import FireParams
     from sim_lite.gml import load_map
@@ -63,7 +63,8 @@ def _cases(maps: Path, seeds: int, sakae_steps: int) -> list[Case]:
         era_params = FireParams.from_config(era / "config")
         out.append(Case("sakae fire-era adf los", lambda: FireEnv(
             city, profile="fire-era", params=era_params, fire_config=era_cfg.fire_config, steps=sakae_steps,
-            early_termination=False, perception="los", perception_config=era_cfg.perception), "adf", (1,)))
+            early_termination=False, perception="los", perception_config=era_cfg.perception), "adf",
+            tuple(range(1, 1 + max(1, sakae_seeds)))))
     return out
 
 
@@ -80,14 +81,15 @@ def _step_record(env: Any, commands: list, info: dict[str, Any]) -> bytes:
     return b"\0".join(parts)
 
 
-def episode_digests(maps: Path, seeds: int = 6, sakae_steps: int = 60, only: str | None = None) -> dict[str, str]:
+def episode_digests(maps: Path, seeds: int = 6, sakae_steps: int = 60, only: str | None = None,
+                    sakae_seeds: int = 1) -> dict[str, str]:
     """{case name: sha256 over every step of every seed} and "all" over the cases, in order; `only`: the cases
-    whose name contains it."""
+    whose name contains it; `sakae_seeds`: episodes of the Sakae case (seeds 1, 2, ...)."""
     from agent.decision.strategies import make_strategy
 
     total = hashlib.sha256()
     out: dict[str, str] = {}
-    for case in _cases(maps, seeds, sakae_steps):
+    for case in _cases(maps, seeds, sakae_steps, sakae_seeds):
         if only is not None and only not in case.name:
             continue
         env = case.make_env()

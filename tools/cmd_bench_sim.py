@@ -51,6 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seeds per test-map case of --digest (default 6)")
     p.add_argument("--digest-sakae-steps", type=int, default=60, metavar="N",
                    help="steps of --digest's Sakae episode (default 60; 0 leaves it out)")
+    p.add_argument("--digest-sakae-seeds", type=int, default=1, metavar="N",
+                   help="Sakae episodes of --digest (seeds 1..N, default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -286,10 +288,12 @@ def _print_digests(maps: Path, args: argparse.Namespace) -> int:
     from sim_lite.gml import MapError
     from tools.bench_sim_digest import episode_digests
 
-    if args.digest_seeds < 1 or args.digest_sakae_steps < 0:
-        raise UsageError("--digest-seeds must be at least 1 and --digest-sakae-steps at least 0")
+    if args.digest_seeds < 1 or args.digest_sakae_steps < 0 or args.digest_sakae_seeds < 1:
+        raise UsageError("--digest-seeds and --digest-sakae-seeds must be at least 1 and --digest-sakae-steps at "
+                         "least 0")
     try:
-        digests = episode_digests(maps, seeds=args.digest_seeds, sakae_steps=args.digest_sakae_steps)
+        digests = episode_digests(maps, seeds=args.digest_seeds, sakae_steps=args.digest_sakae_steps,
+                                  sakae_seeds=args.digest_sakae_seeds)
     except MapError as exc:
         raise UsageError(str(exc)) from None
     if args.json:

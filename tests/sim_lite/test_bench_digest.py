@@ -22,13 +22,18 @@ def test_the_digest_repeats_and_tells_episodes_apart() -> None:
 def test_bench_sim_digest_cli(monkeypatch, capsys) -> None:  # noqa: ANN001
     asked = []
 
-    def fake(maps, seeds, sakae_steps):  # noqa: ANN001, ANN202
-        asked.append((seeds, sakae_steps))
+    def fake(maps, seeds, sakae_steps, sakae_seeds):  # noqa: ANN001, ANN202
+        asked.append((seeds, sakae_steps, sakae_seeds))
         return {"a case": "ab" * 32, "all": "cd" * 32}
 
     monkeypatch.setattr(digest, "episode_digests", fake)
     assert main(["bench", "sim", "--digest", "--digest-seeds", "3", "--digest-sakae-steps", "0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out) == {"digest_seeds": 3, "digests": {"a case": "ab" * 32, "all": "cd" * 32}}
-    assert asked == [(3, 0)]
+    assert asked == [(3, 0, 1)]
+    assert main(["bench", "sim", "--digest", "--digest-sakae-seeds", "4", "--json"]) == 0
+    assert asked[-1] == (6, 60, 4)
+    capsys.readouterr()
     assert main(["bench", "sim", "--digest", "--digest-seeds", "0"]) == 2
     assert "--digest-seeds" in capsys.readouterr().err
+    assert main(["bench", "sim", "--digest", "--digest-sakae-seeds", "0"]) == 2
+    assert "--digest-sakae-seeds" in capsys.readouterr().err
