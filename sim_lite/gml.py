@@ -14,7 +14,7 @@ its maps) or the `map/` folder itself, and an optional explicit scenario file. I
 - ``rcr:neighbour`` on a face edge makes the movement graph (not a fire neighbourhood).
 
 The GIS can draw floors and codes at random instead (`gis.map.floor-placement.random`, ...; §6): that is
-`randomise_floors_and_codes`, off unless asked for. Every defect in the input is a `MapError` naming the
+`randomise_floors_and_codes`, off unless asked for; `with_floors_and_codes` takes those a kernel run drew. Every defect in the input is a `MapError` naming the
 file and the element.
 """
 
@@ -24,6 +24,7 @@ import dataclasses
 import logging
 import lzma
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -383,6 +384,21 @@ def randomise_floors_and_codes(
     return dataclasses.replace(
         city, floors=np.minimum(floors, MAX_FLOOR), code=np.minimum(code, MAX_BUILDING_CODE)
     )
+
+
+def with_floors_and_codes(city: City, floors: Mapping[int, int], codes: Mapping[int, int], source: str) -> City:
+    """A copy of `city` with the floors and building codes a kernel's GIS drew for one run (per building id,
+    from `source`, e.g. a game log), so sim_lite plays the very buildings that run played."""
+    ids = city.building_ids.tolist()
+    missing = sorted(set(ids) - set(floors) | set(ids) - set(codes))
+    extra = sorted(set(floors) - set(ids))
+    if missing or extra:
+        some = (missing or extra)[:3]
+        raise MapError(f"{source}: its buildings are not this map's ({len(missing)} of the map's missing, "
+                       f"{len(extra)} not on the map, e.g. {some})")
+    f = np.array([floors[b] for b in ids], dtype=np.int64)
+    c = np.array([codes[b] for b in ids], dtype=np.int64)
+    return dataclasses.replace(city, floors=np.minimum(f, MAX_FLOOR), code=np.minimum(c, MAX_BUILDING_CODE))
 
 
 def read_gis_randomisation(cfg_dir: str | Path) -> tuple[dict[int, int] | None, dict[int, int] | None]:

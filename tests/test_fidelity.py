@@ -192,3 +192,64 @@ def test_the_mean_difference_weighs_each_kernel_seed_by_its_repeats_mean() -> No
     report = fd.report_json(sim, [run(0.9), run(0.7), run(0.6)], 1, {}, [1, 1, 2])
     assert report["final_inside"]["mean_sqrt_b_difference"] == pytest.approx((0.8 + 0.6) / 2 - 0.5)
     assert report["kernel"]["sqrt_b_spread"]["within_seed_sd"] == pytest.approx(np.std([0.9, 0.7], ddof=1))
+
+
+def test_sim_lite_plays_the_buildings_a_kernel_run_drew(maps_dir) -> None:
+    """The game log's initial world gives the floors and codes the kernel's GIS drew; sim_lite plays them."""
+    from sim_lite.gml import MapError, with_floors_and_codes
+
+    series_, drawn = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    assert series_.steps == 300
+    test = maps_dir / "test"
+    env = fd.sim_env(test, None, "fire-era", 10, gis_seed=3, buildings=drawn)
+    city = env.city
+    assert set(drawn.floors) == set(city.building_ids.tolist())
+    assert [drawn.floors[b] for b in city.building_ids.tolist()] == city.floors.tolist()
+    assert [drawn.codes[b] for b in city.building_ids.tolist()] == city.code.tolist()
+    assert len(set(city.floors.tolist())) > 1  # the kernel drew them (the GML has one floor everywhere)
+    own = fd.sim_env(test, None, "fire-era", 10, gis_seed=3).city
+    assert not np.array_equal(own.floors, city.floors)  # not sim_lite's own draw for that seed
+    # Saved and read back, they are the same buildings.
+    back = fd.KernelBuildings.from_json(json.loads(json.dumps(drawn.to_json())), "saved")
+    assert back.floors == drawn.floors and back.codes == drawn.codes
+    # Another map's buildings are one clear error naming where they came from.
+    foreign = fd.KernelBuildings({1: 2}, {1: 0}, "run-x/rescue.log.xz")
+    with pytest.raises(MapError, match="run-x/rescue.log.xz: its buildings are not this map's"):
+        with_floors_and_codes(city, foreign.floors, foreign.codes, foreign.source)
+
+
+def test_kernel_buildings_from_live_runs_are_saved_and_replayed(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+    from types import SimpleNamespace
+
+    from agent import client
+    from tools import kernel
+
+    fake = _FakeKernel()
+    monkeypatch.setattr(kernel, "launch", fake)
+    monkeypatch.setattr(client, "run_brigades_sync",
+                        lambda *a, **k: SimpleNamespace(connected=4, exit_code=0, reason=""))
+    home = tmp_path / "rcrs"
+    home.mkdir()
+    saved = tmp_path / "k.json"
+    test = str(maps_dir / "test")
+    assert main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "2", "--steps", "30",
+                 "--rcrs-home", str(home), "--kernel-seeds", "1", "--run-dir", str(tmp_path / "r"),
+                 "--kernel-buildings", "--json", "--json-file", str(saved)]) == 0
+    live = json.loads(capsys.readouterr().out)
+    _, drawn = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    assert live["kernel"]["buildings"] == [drawn.to_json()] and live["buildings"].startswith("the kernel runs'")
+    # Read back from the file, sim_lite plays the same buildings and so the same episodes.
+    assert main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "2", "--steps", "30",
+                 "--kernel-results", str(saved), "--kernel-buildings", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["sim"]["runs"] == live["sim"]["runs"]
+    # A file saved without buildings cannot replay them: one clear error.
+    del live["kernel"]["buildings"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(live))
+    code = main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "1", "--steps", "30",
+                 "--kernel-results", str(old), "--kernel-buildings"])
+    err = capsys.readouterr().err
+    assert code != 0 and "holds no kernel buildings" in err and "Traceback" not in err
+    code = main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "1", "--kernel-buildings"])
+    assert code != 0 and "give --rcrs-home or --kernel-results" in capsys.readouterr().err

@@ -67,9 +67,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "brigades; 'radio' gives each brigade its own and the radio (sim_lite's radio loses nothing)")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
-    p.add_argument("--fixed-buildings", action="store_true",
-                   help="keep the GML's floors and building codes (default: draw them per seed as the kernel's "
-                        "GIS does when the map's gis.cfg asks for it)")
+    built = p.add_mutually_exclusive_group()
+    built.add_argument("--fixed-buildings", action="store_true",
+                       help="keep the GML's floors and building codes (default: draw them per seed as the kernel's "
+                            "GIS does when the map's gis.cfg asks for it)")
+    built.add_argument("--kernel-buildings", action="store_true",
+                       help="sim_lite seed i plays the floors and building codes kernel run i mod n drew (from its "
+                            "game log, or saved in --kernel-results): both worlds play the same buildings")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
 
@@ -109,7 +113,8 @@ def kernel_plan(seeds: list[int], repeats: int) -> list[tuple[int, int]]:
     return [(seed, r) for seed in seeds for r in range(1, repeats + 1)]
 
 
-def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, player, say) -> list[fd.Series]:
+def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, player,
+               say) -> list[tuple[fd.Series, fd.KernelBuildings]]:
     import tempfile
 
     from agent import client
@@ -133,7 +138,7 @@ def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, p
             except kernel.KernelError as exc:
                 raise UsageError(f"kernel seed {seed}: {str(exc).splitlines()[0]}") from None
             if result is not None:
-                out.append(fd.kernel_series(Path(result.game_log)))
+                out.append(fd.kernel_run(Path(result.game_log)))
                 break
             say(f"kernel seed {seed}: the brigades did not play the run to its end ({summary.reason})")
         else:
@@ -146,6 +151,7 @@ def _table(report: dict) -> str:
              f"{report['player']}; sim_lite seeds 0-{len(report['sim']['final']['sqrt_b']) - 1} "
              f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'} "
              f"({report.get('kernel_team', 'radio')} team)",
+             f"sim_lite's buildings: {report.get('buildings', 'drawn per seed')}",
              "sim_lite range is its 10-90 % quantiles; kernel values marked * lie outside it", ""]
     head = "| step | " + " | ".join(fd.METRICS) + " |"
     lines += [head, "|---|" + "---|" * len(fd.METRICS)]
@@ -188,8 +194,12 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
+    if args.kernel_buildings and rcrs_home is None and args.kernel_results is None:
+        raise UsageError("--kernel-buildings plays the kernel runs' buildings: give --rcrs-home or --kernel-results")
+
     kernel_runs: list[fd.Series] = []
     kernel_seeds: list[int] = []
+    buildings: list[fd.KernelBuildings] | None = None
     if args.kernel_results is not None:
         try:
             data = json.loads(args.kernel_results.read_text(encoding="utf-8"))
@@ -197,31 +207,42 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"--kernel-results {args.kernel_results}: cannot read ({exc})") from None
         try:
             kernel_runs, kernel_seeds = fd.kernel_runs_from_json(data, str(args.kernel_results))
+            buildings = fd.kernel_buildings_from_json(data, str(args.kernel_results))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
+        if args.kernel_buildings and not buildings:
+            raise UsageError(f"--kernel-results {args.kernel_results} holds no kernel buildings (saved by an older "
+                             "version, or no kernel runs): play the kernel runs again with --rcrs-home")
 
     with fd.temp_workdir() as work:
         try:
             scenario = fd.kernel_scenario_file(map_dir, args.scenario, Path(work))
+        except fd.FidelityError as exc:
+            raise UsageError(str(exc)) from None
+        if rcrs_home is not None:
+            args.rcrs_home = rcrs_home
+            played = _live_runs(args, map_dir, scenario, player, say)
+            kernel_runs, buildings = [s for s, _ in played], [b for _, b in played]
+            kernel_seeds = [seed for seed, _ in kernel_plan(args.kernel_seeds, args.repeats)]
+        try:
             sim_runs = []
             for seed in range(args.seeds):
                 if not args.json and seed % 5 == 0:
                     say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
                 env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
-                                 gis_seed=None if args.fixed_buildings else seed, team=args.team)
+                                 gis_seed=None if args.fixed_buildings else seed, team=args.team,
+                                 buildings=buildings[seed % len(buildings)] if args.kernel_buildings else None)
                 sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
-        if rcrs_home is not None:
-            args.rcrs_home = rcrs_home
-            kernel_runs = _live_runs(args, map_dir, scenario, player, say)
-            kernel_seeds = [seed for seed, _ in kernel_plan(args.kernel_seeds, args.repeats)]
 
     meta = {"map": map_dir.name, "scenario": args.scenario.name if args.scenario else "the launcher's default",
             "profile": args.profile, "player": f"qtable {args.qtable.name}" if args.qtable else args.strategy,
             "perception": args.perception, "steps": args.steps, "kernel_team": args.team,
-            "buildings": "the GML's" if args.fixed_buildings else "drawn per seed as the kernel's GIS does"}
-    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds)
+            "buildings": "the GML's" if args.fixed_buildings else
+            "the kernel runs' (sim_lite seed i: kernel run i mod n)" if args.kernel_buildings else
+            "drawn per seed as the kernel's GIS does"}
+    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings)
     text = json.dumps(report, sort_keys=True)
     if args.json_file is not None:
         atomic_write(args.json_file, text + "\n")

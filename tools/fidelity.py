@@ -11,7 +11,11 @@ sim_lite's K seeds give a range (10 % and 90 % quantiles) for each figure; each 
 inside or outside it. sim_lite plays in the world profile's sim_lite form (its civilians, its random ignition
 rate, line-of-sight perception, the sample civilians' walk, the collapse simulator's earthquake), on the same
 map and scenario the kernel launcher would use, with the map's fire and perception config, and with floors
-and building codes drawn per seed as the kernel's GIS draws them per run.
+and building codes drawn per seed as the kernel's GIS draws them per run, or (`kernel_buildings`) the very
+ones the kernel runs drew: sim_lite seed i then plays the buildings of kernel run i mod n. A kernel seed
+always draws the same buildings, and on Sakae they move a run's √B by more than the team does (the radio
+team on kernel seed 1's buildings: sim_lite mean 0.47; on seed 4's: 0.75), so with few kernel seeds only
+this compares like with like.
 
 Kernel figures come from the run's game log (`tools.kernel.gamelog.records`): fieryness from the updates,
 each brigade's WATER_QUANTITY from the updates, AKExtinguish from the logged commands.
@@ -102,19 +106,22 @@ def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> S
 
 
 def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los",
-            gis_seed: int | None = None, team: str = "shared"):
+            gis_seed: int | None = None, team: str = "shared", buildings: KernelBuildings | None = None):
     """The sim_lite env of a fidelity run (see the module docstring). With `gis_seed`, floors and building
     codes are drawn as the kernel's GIS draws them when the map's gis.cfg asks for it (the test map and Sakae
-    do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own."""
+    do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own. With
+    `buildings` (instead), they are the ones a kernel run drew."""
     from sim_lite.env import FireEnv, read_map_config
     from sim_lite.fire import FireParams
-    from sim_lite.gml import MapError, load_map
+    from sim_lite.gml import MapError, load_map, with_floors_and_codes
     from sim_lite.ignition import IgnitionParams
     from sim_lite.world_profile import get_profile
 
     try:
-        gis = None if gis_seed is None else np.random.default_rng([GIS_NAMESPACE, gis_seed])
+        gis = None if gis_seed is None or buildings is not None else np.random.default_rng([GIS_NAMESPACE, gis_seed])
         city = load_map(map_dir, scenario_path, gis_rng=gis)
+        if buildings is not None:
+            city = with_floors_and_codes(city, buildings.floors, buildings.codes, buildings.source)
         cfg = read_map_config(map_dir)
         params = FireParams.from_config(map_dir / "config") if (map_dir / "config").is_dir() else FireParams()
     except (MapError, ValueError) as exc:
@@ -155,12 +162,40 @@ _INITIAL_CONDITIONS = 2
 _UPDATE = 6
 
 
+@dataclass(frozen=True)
+class KernelBuildings:
+    """The floors and building codes one kernel run's GIS drew (its game log's initial world), per building
+    id. A kernel seed always draws the same ones, so sim_lite can play the very buildings of that seed."""
+
+    floors: dict[int, int]
+    codes: dict[int, int]
+    source: str = "kernel run"
+
+    def to_json(self) -> list[list[int]]:
+        return [[b, self.floors[b], self.codes[b]] for b in sorted(self.floors)]
+
+    @staticmethod
+    def from_json(rows: Sequence[Sequence[int]], source: str) -> KernelBuildings:
+        try:
+            floors = {int(b): int(f) for b, f, _c in rows}
+            codes = {int(b): int(c) for b, _f, c in rows}
+        except (TypeError, ValueError) as exc:
+            raise FidelityError(f"{source}: kernel buildings are not [id, floors, code] rows ({exc})") from None
+        return KernelBuildings(floors, codes, source)
+
+
 def kernel_series(game_log: Path) -> Series:
     """The figures after every logged step of a kernel run, from its game log."""
+    return kernel_run(game_log)[0]
+
+
+def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
+    """The figures after every logged step of a kernel run, and the buildings it played, from its game log."""
     from tools.kernel.errors import KernelRunError
     from tools.kernel.gamelog import initial_world, records, update_record
 
     fier: np.ndarray | None = None
+    buildings: KernelBuildings | None = None
     index: dict[int, int] = {}
     water: dict[int, int] = {}
     scorer: Scorer | None = None
@@ -173,6 +208,10 @@ def kernel_series(game_log: Path) -> Series:
                 index, fier, scorer = world.index, world.fieryness, world.scorer
                 water = {e.id: int(e.value(PropertyURN.WATER_QUANTITY, 0)) for e in world.entities
                          if e.urn == EntityURN.FIRE_BRIGADE}
+                drawn = [e for e in world.entities if e.value(PropertyURN.FLOORS) is not None]
+                buildings = KernelBuildings({e.id: int(e.value(PropertyURN.FLOORS)) for e in drawn},
+                                            {e.id: int(e.value(PropertyURN.BUILDING_CODE, 0)) for e in drawn},
+                                            str(game_log))
             elif number == _COMMAND:
                 time, n = 0, 0
                 for f, _wt, s, e in iter_fields(payload, 0, len(payload)):
@@ -201,9 +240,9 @@ def kernel_series(game_log: Path) -> Series:
                              "extinguish": extinguish.get(int(time), 0), "water": lost})
     except (ProtocolError, ValueError) as exc:
         raise KernelRunError(f"{game_log}: unreadable game log ({exc})") from None
-    if fier is None:
+    if fier is None or buildings is None:
         raise KernelRunError(f"{game_log} holds no initial world (not a complete rcrs-server game log?)")
-    return Series.of(rows)
+    return Series.of(rows), buildings
 
 
 # ------------------------------------------------------------------------------------------- comparing
@@ -234,9 +273,10 @@ def final_values(series: Sequence[Series], steps: int) -> dict[str, list[float]]
 
 
 def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, meta: dict,
-                kernel_seeds: Sequence[int]) -> dict:
+                kernel_seeds: Sequence[int], kernel_buildings: Sequence[KernelBuildings] | None = None) -> dict:
     """`kernel_seeds[i]` is the seed of kernel run i; a seed listed again is a repeat of it, and the mean
-    difference then weighs each seed by its repeats' mean."""
+    difference then weighs each seed by its repeats' mean. `kernel_buildings[i]`: the buildings run i
+    played (saved, so a later run can play sim_lite on them)."""
     cps = tuple(c for c in CHECKPOINTS if c <= steps)
     saved = tuple(sorted({*cps, steps}))  # the runs keep the last step too, so a saved file gives the finals
     out = {**meta, **compare(sim, kernel, cps),
@@ -244,6 +284,8 @@ def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, met
                    "runs": [s.checkpoints(saved) for s in sim]},
            "kernel": {"seeds": list(kernel_seeds), "final": final_values(kernel, steps),
                       "runs": [k.checkpoints(saved) for k in kernel]}}
+    if kernel_buildings:
+        out["kernel"]["buildings"] = [b.to_json() for b in kernel_buildings]
     if kernel:
         from tools.evaluation import seed_means, seed_spread
 
@@ -284,9 +326,20 @@ def kernel_runs_from_json(data: dict, source: str) -> tuple[list[Series], list[i
     return runs, seeds
 
 
+def kernel_buildings_from_json(data: dict, source: str) -> list[KernelBuildings] | None:
+    """The buildings of each saved kernel run ("kernel": {"buildings": [...]}), None if the file has none."""
+    rows = data.get("kernel", {}).get("buildings") if isinstance(data.get("kernel"), dict) else None
+    if rows is None:
+        return None
+    if not isinstance(rows, list) or len(rows) != len(data["kernel"].get("runs", ())):
+        raise FidelityError(f"{source}: kernel buildings must be one list per kernel run")
+    return [KernelBuildings.from_json(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
+
+
 def temp_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="firebrigade-fidelity-")
 
 
-__all__ = ["CHECKPOINTS", "METRICS", "Series", "FidelityError", "sim_series", "sim_env", "kernel_series",
-           "compare", "report_json", "kernel_runs_from_json", "kernel_scenario_file", "quantile_range"]
+__all__ = ["CHECKPOINTS", "METRICS", "Series", "FidelityError", "KernelBuildings", "sim_series", "sim_env",
+           "kernel_series", "kernel_run", "compare", "report_json", "kernel_runs_from_json",
+           "kernel_buildings_from_json", "kernel_scenario_file", "quantile_range"]
