@@ -37,7 +37,10 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    just now it stands at the lookout that sees most. A goal is kept against mates with higher ids heading
    the same way: a radio mate learns of our goal a step late, and two brigades that picked the same lookout
    would otherwise both drop it, and pick the same next one, step after step. A radio brigade that knows
-   no fire at its first decision waits a step for its mates' first reports instead of walking off.
+   no fire at its first decision waits a step for its mates' first reports instead of walking off. With no
+   fire known, all but `ROAMING_BRIGADES` hold *stations*, the lookouts that together see the most floor
+   area, so a fire in a big building is seen the step it starts; the others patrol. Only where those few
+   stations see a good share of the city (the test map, not Sakae).
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
 """
 
@@ -103,6 +106,13 @@ KEEP_LOOKOUT_FROM = 4
 LOOKOUT_AFTER = 8
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
+#: With no fire known, all brigades but this many hold the lookouts that together see the most floor area
+#: (`TacticalMap.stations`), and these patrol. Live (test map, kernel seed 2) big building 959 lit while four
+#: patrolling brigades stood 38-91 m from it; it was put out when seen a step later, lost when seen 2-4 later.
+ROAMING_BRIGADES = 2
+#: Stations are held only if together they see at least this share of the inflammable floor area: two see
+#: half the test map; on Sakae ten see a fifth, and holding them would leave the search to two brigades.
+STATION_MIN_SHARE = 0.4
 
 
 # ------------------------------------------------------------------------------------------- commands
@@ -260,6 +270,7 @@ class TacticalMap:
         cap = np.array([HEAT_CAPACITY.get(int(m), HEAT_CAPACITY[2]) for m in static.material], dtype=np.float64)
         self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
         self._vantage: dict[int, np.ndarray] = {}
+        self._stations: dict[int, tuple[list[int], float]] = {}
         self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
@@ -292,6 +303,29 @@ class TacticalMap:
         self.routes: dict[tuple[int, int], Any] = {}
         #: `_stale_weights` before the mates' views are masked, for the (view, last_seen, time) it was made for.
         self.stale_base: tuple[tuple[Any, ...], np.ndarray] | None = None
+
+    def stations(self, k: int) -> tuple[list[int], float]:
+        """Area indices of at most `k` lookouts that together see the most inflammable floor area, picked
+        greedily (best first; fewer when they already see all of it), and the share of that area they see."""
+        hit = self._stations.get(k)
+        if hit is None:
+            st = self.static
+            area = (st.ground_area * st.floors * st.inflammable).astype(np.float64)
+            sees = np.zeros((self.lookouts.size, st.n_buildings), dtype=bool)
+            sees[self.lookout_row, self.lookout_building] = True
+            unseen = area.copy()
+            chosen: list[int] = []
+            for _ in range(k):
+                gain = sees @ unseen
+                best = int(np.argmax(gain)) if gain.size else 0
+                if not gain.size or gain[best] <= 0:
+                    break
+                chosen.append(int(self.lookouts[best]))
+                unseen[sees[best]] = 0.0
+            total = float(area.sum())
+            hit = (chosen, 1.0 - float(unseen.sum()) / total if total > 0 else 0.0)
+            self._stations[k] = hit
+        return hit
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
         """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
@@ -764,6 +798,9 @@ def _patrol(s: Situation, here: int) -> Command:
         # Live (test map, kernel seeds 1 and 3) the radio team's first patrol step led two brigades away from
         # the big initial fire their mates reported a step later, and it burnt out.
         return _post(s, "rest", None, Rest("first step: waiting for the mates' reports"))
+    watch = _station(s, here)
+    if watch is not None:
+        return watch
     goal = tm.area_index(mem.goal)
     if goal is not None and goal != here:
         keep = _stale_weights(s, yield_to=lambda mate: mate < s.me.id)
@@ -810,6 +847,30 @@ def _patrol(s: Situation, here: int) -> Command:
         tm.unreachable_lookout(best)
         return _post(s, "rest", None, Rest("nothing reachable to search"))
     return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), target)
+
+
+def _station(s: Situation, here: int) -> Command | None:
+    """With no fire known, the brigade of id rank r (among itself and the mates it hears) holds the team's
+    station r while r < team size − `ROAMING_BRIGADES`; None for the others, when a fire is known, or when
+    the stations see too little of the city (`STATION_MIN_SHARE`)."""
+    holders = s.team_size - ROAMING_BRIGADES
+    if holders <= 0 or on_fire(s.view.fieryness).any():
+        return None
+    stations, share = s.map.stations(holders)
+    if share < STATION_MIN_SHARE:
+        return None
+    team = sorted({s.me.id, *(mate for mate, _ in s.board.mates(s.me.id, s.time))})
+    rank = team.index(s.me.id)
+    if rank >= len(stations):
+        return None
+    goal = stations[rank]
+    if goal == here:
+        return _post(s, "patrol", None, Rest("hold a station"), here)
+    path = _follow(s, here, goal)
+    if path is None or len(path) < 2:
+        return None
+    s.memory.goal = int(s.map.graph.ids[goal])
+    return _post(s, "patrol", None, Move(tuple(path), reason=f"station {s.memory.goal}"), goal)
 
 
 def _follow(s: Situation, here: int, goal: int) -> list[int] | None:

@@ -511,3 +511,42 @@ def test_a_patrol_goal_is_kept_against_a_mate_with_a_higher_id_heading_there_and
 
     assert again(worlds.BRIGADE + 1) == f"patrol {goal}"
     assert again(worlds.BRIGADE - 1) != f"patrol {goal}"
+
+
+def test_with_no_fire_known_all_but_two_brigades_hold_the_stations_that_see_most_floor_area(traces_dir):
+    """Live (test map, kernel seed 2) big building 959 lit while four patrolling brigades stood 38-91 m from
+    it: seen a step later it was put out, seen 2-4 steps later it burnt out. With no fire known, the brigades
+    of the lowest ids hold the lookouts that together see the most floor area; the two others patrol."""
+    s = _no_fire(_test_map_situation(traces_dir, [], 968))
+    tm, st = s.map, s.map.static
+    stations, share = tm.stations(2)
+    area = st.ground_area * st.floors * st.inflammable
+    sees = np.zeros((tm.lookouts.size, st.n_buildings), dtype=bool)
+    sees[tm.lookout_row, tm.lookout_building] = True
+    first = tm.lookout_pos[stations[0]]
+    assert len(stations) == 2 and sees[first] @ area == max(sees @ area)  # greedy: the best single lookout first
+    seen = sees[[tm.lookout_pos[a] for a in stations]].any(axis=0)
+    assert share == pytest.approx(area[seen].sum() / area.sum()) and share >= tactics.STATION_MIN_SHARE
+
+    def play(rank: int, fieryness: np.ndarray | None = None, me_area: int = 968) -> tactics.Command:
+        board = tactics.TeamBoard()
+        for k in range(3):  # three mates, heard just now; we are the (rank + 1)-th lowest id
+            mate = worlds.BRIGADE + (k - rank if k < rank else k + 1)
+            board.post(mate, tactics.Status(s.time, 968, s.me.xy, 15000, "patrol", None))
+        view = s.view if fieryness is None else replace(s.view, fieryness=fieryness)
+        xy = tuple(float(c) for c in tm.graph.xy[tm.graph.index[me_area]])
+        return tactics.decide(replace(s, view=view, board=board, team_size=4, memory=tactics.Memory(),
+                                      me=replace(s.me, area=me_area, xy=xy)))
+
+    for rank, station in enumerate(stations):
+        a = play(rank)
+        assert isinstance(a, Move) and a.reason == f"station {int(tm.graph.ids[station])}", a
+        assert play(rank, me_area=int(tm.graph.ids[station])) == Rest("hold a station")
+    assert all(play(rank).reason.startswith("patrol") for rank in (2, 3))  # the roamers
+    burning = np.zeros_like(s.view.fieryness)
+    burning[st.index_of[959]] = 1
+    held = play(0, burning)
+    assert not (isinstance(held, Move) and held.reason.startswith("station"))  # a known fire: no stations
+    # Where the stations see too little of the city (Sakae: ten see a fifth) nobody holds one.
+    tm._stations[2] = (stations, tactics.STATION_MIN_SHARE - 0.01)
+    assert play(0).reason.startswith("patrol")
