@@ -154,7 +154,8 @@ def test_sim_lite_draws_floors_and_codes_per_seed_as_the_kernels_gis(maps_dir) -
     assert set(a.floors.tolist()) | set(b.floors.tolist()) == {1, 2, 3}  # gis.cfg: floors 1-3
 
 
-def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+def _fake_live(monkeypatch, tmp_path) -> tuple[_FakeKernel, Path]:  # noqa: ANN001 - pytest fixtures
+    """Kernel runs that all end well (each game log the recorded one), and an rcrs-server folder to name."""
     from types import SimpleNamespace
 
     from agent import client
@@ -166,6 +167,11 @@ def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, 
                         lambda *a, **k: SimpleNamespace(connected=4, exit_code=0, reason="shutdown"))
     home = tmp_path / "rcrs"
     home.mkdir()
+    return fake, home
+
+
+def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+    fake, home = _fake_live(monkeypatch, tmp_path)
     assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "1",
                  "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3-4", "--repeats", "2",
                  "--run-dir", str(tmp_path), "--json"]) == 0
@@ -219,17 +225,7 @@ def test_sim_lite_plays_the_buildings_a_kernel_run_drew(maps_dir) -> None:
 
 
 def test_kernel_buildings_from_live_runs_are_saved_and_replayed(monkeypatch, tmp_path, capsys, maps_dir) -> None:
-    from types import SimpleNamespace
-
-    from agent import client
-    from tools import kernel
-
-    fake = _FakeKernel()
-    monkeypatch.setattr(kernel, "launch", fake)
-    monkeypatch.setattr(client, "run_brigades_sync",
-                        lambda *a, **k: SimpleNamespace(connected=4, exit_code=0, reason=""))
-    home = tmp_path / "rcrs"
-    home.mkdir()
+    _, home = _fake_live(monkeypatch, tmp_path)
     saved = tmp_path / "k.json"
     test = str(maps_dir / "test")
     assert main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "2", "--steps", "30",

@@ -217,6 +217,8 @@ def run(args: argparse.Namespace) -> int:
     with fd.temp_workdir() as work:
         try:
             scenario = fd.kernel_scenario_file(map_dir, args.scenario, Path(work))
+            if rcrs_home is not None:  # a map sim_lite cannot play fails now, not after the kernel runs
+                fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception, team=args.team)
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
         if rcrs_home is not None:
