@@ -80,6 +80,22 @@ class KindsLayout:
     small_fire_at: tuple[int, int] = (0, 3)  # the 1-floor fire's ignition step, inclusive
     refuge_d: float = 0.25  # the refuge is the building nearest this distance from the centre
     start_roads: int = 6  # brigades start on roads among this many nearest the centre
+    # Where the city comes from: "generated" (an all-wood 1-floor city from `blocks` and `city_seed`) or the
+    # name of an RCRS map folder (its own buildings and roads; test and Sakae are all-wood 1-floor too), whose
+    # centre and zones the layout raises to 2 floors the same way.
+    base: str = "generated"
+    # Generated base only: a new city per case (its seed and block grid drawn from the case's seed, so tuning,
+    # held-out and training cases play disjoint cities); `blocks` is then ignored for `city_blocks`.
+    city_per_case: bool = False
+    city_blocks: tuple[tuple[int, int], ...] = ((5, 4),)
+    # The big fire: this many 2-floor buildings lit together (the chosen one and its nearest free 2-floor
+    # neighbours). On a map whose buildings cool fast (the test map) one 2-floor fire is held by one brigade
+    # in half the cases; two side by side need three brigades.
+    big_fire_buildings: int = 1
+    # Share of *civilians* cases. ½ draws the kind as contested-kinds always did; more of them makes every
+    # rule that fails there (*nearest to me*, *centre*, *adf*) lose more √B (the family's calibration lever,
+    # since the brigade count is fixed at the two the big fire needs).
+    civilians_share: float = 0.5
 
 
 KINDS = ("centre", "civilians")
@@ -139,6 +155,16 @@ FAMILIES: dict[str, ContestedFamily] = {
                         fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
         ContestedFamily("contested-kinds", "kinds", n_brigades=2, civilians=(8, 8), waves=1, fires_per_wave=(2, 2),
                         wave_gap=0, steps=200, layout=KindsLayout(), random_ignitions=False),
+        ContestedFamily("contested-kinds-cities", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
+                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
+                        layout=KindsLayout(city_per_case=True, city_blocks=((5, 4), (6, 4), (5, 5)),
+                                          civilians_share=2 / 3)),
+        ContestedFamily("contested-kinds-test", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
+                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
+                        layout=KindsLayout(base="test", big_fire_buildings=2)),
+        ContestedFamily("contested-kinds-sakae", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
+                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
+                        layout=KindsLayout(base="sakae")),
     )
 }
 
@@ -217,17 +243,30 @@ class KindsCity:
     centre: np.ndarray  # [2] mm
 
 
-_KINDS_CITIES: dict[KindsLayout, KindsCity] = {}
+_KINDS_CITIES: dict[tuple[KindsLayout, Path | None], KindsCity] = {}
+_KINDS_CITY_CACHE = 64  # per-case cities: keep the most recent ones only (each holds a fire model)
 
 
-def kinds_city(layout: KindsLayout) -> KindsCity:
-    """The layout's fixed city (built once; cases share it and never change it)."""
-    if layout in _KINDS_CITIES:
-        return _KINDS_CITIES[layout]
-    options = CityOptions(blocks=layout.blocks, lots_per_block=3, rows_per_block=2, floors=(1,), floor_probs=(1.0,),
-                          materials=(0,), material_probs=(1.0,), n_refuges=0, n_hydrants=2, n_fires=0,
-                          n_civilians=0, n_brigades=0)
-    city = generate_city(np.random.default_rng([7200, layout.city_seed]), options)
+def kinds_city(layout: KindsLayout, maps_dir: Path | None = None) -> KindsCity:
+    """The layout's city, its centre and four zones raised to 2 floors (built once per layout; cases share it
+    and never change it). A map base is copied from `maps_dir`/`layout.base`, never changed in place."""
+    import copy
+
+    key = (layout, None if layout.base == "generated" else Path(maps_dir or ".").resolve())
+    if key in _KINDS_CITIES:
+        return _KINDS_CITIES[key]
+    if layout.base == "generated":
+        options = CityOptions(blocks=layout.blocks, lots_per_block=3, rows_per_block=2, floors=(1,),
+                              floor_probs=(1.0,), materials=(0,), material_probs=(1.0,), n_refuges=0, n_hydrants=2,
+                              n_fires=0, n_civilians=0, n_brigades=0)
+        city = generate_city(np.random.default_rng([7200, layout.city_seed]), options)
+        name = f"contested-kinds-{layout.blocks[0]}x{layout.blocks[1]}-{layout.city_seed}"
+    else:
+        if maps_dir is None:
+            raise ValueError(f"a kinds layout on map {layout.base!r} needs the folder holding {layout.base}/ (maps_dir)")
+        city = copy.deepcopy(_map_city(Path(maps_dir) / layout.base))
+        city.__dict__.pop("_static", None)  # derived from the floors raised below
+        name = f"contested-kinds-{layout.base}"
     xy = city.building_xy
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre = (lo + hi) / 2.0
@@ -237,14 +276,27 @@ def kinds_city(layout: KindsLayout) -> KindsCity:
     zones = np.array([centre + layout.zone_d * extent * diagonal * np.array(sign, dtype=np.float64)
                       for sign in ((-1, -1), (1, -1), (-1, 1), (1, 1))])
     from_zone = np.linalg.norm(xy[:, None, :] - zones[None, :, :], axis=2) / extent
-    city.floors[(from_centre < layout.centre_r) | (from_zone.min(axis=1) < layout.zone_r)] = 2
-    refuge = int(np.argmin(np.abs(from_centre - layout.refuge_d)))
-    city.building_urn[refuge] = REFUGE
-    city.scenario = replace(city.scenario, refuges=(int(city.building_ids[refuge]),))
-    city.name = f"contested-kinds-{layout.blocks[0]}x{layout.blocks[1]}-{layout.city_seed}"
+    raised = ((from_centre < layout.centre_r) | (from_zone.min(axis=1) < layout.zone_r)) \
+        & (city.building_urn == BUILDING)
+    city.floors[raised] = 2
+    if layout.base == "generated" or not np.any(city.building_urn == REFUGE):
+        refuge = int(np.argmin(np.abs(from_centre - layout.refuge_d)))
+        city.building_urn[refuge] = REFUGE
+        city.scenario = replace(city.scenario, refuges=(int(city.building_ids[refuge]),))
+    city.name = name
     out = KindsCity(city, from_centre, from_zone, centre)
-    _KINDS_CITIES[layout] = out
+    if layout.city_per_case and len(_KINDS_CITIES) >= _KINDS_CITY_CACHE:
+        _KINDS_CITIES.pop(next(iter(_KINDS_CITIES)))
+    _KINDS_CITIES[key] = out
     return out
+
+
+def case_layout(layout: KindsLayout, rng: np.random.Generator) -> KindsLayout:
+    """The layout of one case: itself, or (`city_per_case`) with a city seed and block grid drawn from `rng`."""
+    if not layout.city_per_case:
+        return layout
+    blocks = layout.city_blocks[int(rng.integers(len(layout.city_blocks)))]
+    return replace(layout, blocks=blocks, city_seed=int(rng.integers(1, 2**31 - 1)))
 
 
 def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Generator, n_brigades: int
@@ -263,7 +315,10 @@ def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Gene
     to_civilian = np.min(np.linalg.norm(xy[:, None, :] - xy[civilians][None, :, :], axis=2), axis=1) / extent
     free = ordinary[~np.isin(ordinary, civilians)]
     one_floor = free[city.floors[free] == 1]
-    kind = KINDS[int(rng.integers(len(KINDS)))]
+    if layout.civilians_share == 0.5:
+        kind = KINDS[int(rng.integers(len(KINDS)))]
+    else:
+        kind = "civilians" if rng.random() < layout.civilians_share else "centre"
     if kind == "centre":
         # A decoy must exist: a 1-floor building beyond the far edge, yet nearer to a civilian than the big fire.
         def decoys(b: int) -> np.ndarray:
@@ -278,12 +333,21 @@ def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Gene
         pool = decoys(big)
         small = int(rng.choice(pool[np.argsort(to_civilian[pool], kind="stable")[:8]]))
     else:
-        z = int(rng.integers(dz.shape[1]))
+        # A zone holding a free 2-floor building (every zone of a generated city does; a small map may not).
+        zones = [z for z in range(dz.shape[1]) if np.any((city.floors[free] == 2) & (dz[free, z] < layout.zone_r))]
+        if not zones:
+            raise ValueError(f"layout {layout} leaves no free 2-floor building in any civilian zone")
+        z = zones[int(rng.integers(len(zones)))]
         two_floor = free[(city.floors[free] == 2) & (dz[free, z] < layout.zone_r)]
         big = int(rng.choice(two_floor[np.argsort(to_civilian[two_floor], kind="stable")[:2]]))
         small = int(rng.choice(one_floor[np.argsort(d[one_floor], kind="stable")[:6]]))
+    bigs = [big]
+    if layout.big_fire_buildings > 1:
+        others = free[(city.floors[free] == 2) & (free != big) & (free != small)]
+        near = others[np.argsort(np.linalg.norm(xy[others] - xy[big], axis=1), kind="stable")]
+        bigs += [int(b) for b in near[:layout.big_fire_buildings - 1]]
     at = int(rng.integers(layout.small_fire_at[0], layout.small_fire_at[1] + 1))
-    ignite_at = {0: (big, small)} if at == 0 else {0: (big,), at: (small,)}
+    ignite_at = {0: (*bigs, small)} if at == 0 else {0: tuple(bigs), at: (small,)}
     near_centre = np.argsort(np.linalg.norm(city.road_xy - kc.centre, axis=1), kind="stable")[:layout.start_roads]
     roads = tuple(int(rng.choice(near_centre)) for _ in range(n_brigades))
     return kind, tuple(civilians), roads, ignite_at
@@ -305,10 +369,23 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
         rng = np.random.default_rng([SPLITS[split], tag, k])
         situation = ""
         if fam.kind == "kinds":
-            layout = fam.layout or KindsLayout()
-            city = kinds_city(layout).city
-            config, steps = FireConfig(), fam.steps
-            situation, civilians, roads, ignite_at = draw_kinds_placement(layout, kinds_city(layout), rng, brigades)
+            layout = case_layout(fam.layout or KindsLayout(), rng)
+            kc, config, steps = None, FireConfig(), fam.steps
+            for _ in range(20):  # a per-case city that leaves no decoy is skipped for the next seed
+                kc = kinds_city(layout, maps_dir)
+                try:
+                    situation, civilians, roads, ignite_at = draw_kinds_placement(layout, kc, rng, brigades)
+                    break
+                except ValueError:
+                    if not layout.city_per_case:
+                        raise
+                    layout = case_layout(layout, rng)
+            else:
+                raise ValueError(f"family {fam.name}: 20 cities in a row left no centre fire with a decoy")
+            city = kc.city
+            if layout.base != "generated":
+                cfg = read_map_config(Path(maps_dir) / layout.base)
+                config, steps = cfg.fire_config, min(fam.steps, cfg.timesteps)
         elif fam.kind == "generated":
             blocks = fam.blocks[int(rng.integers(len(fam.blocks)))]
             city = generate_city(rng, generated_city_options(blocks))

@@ -353,3 +353,42 @@ def test_expert_vs_newbie_checkpoints_both_learners_on_the_same_cases(capsys):
     assert not sooner(None, None)
     assert main(["experiment", "contested-expert-vs-newbie", "--episodes", "0", "--json"]) == 2
     assert "must be ≥ 1" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The kinds recipe on other cities: a new generated city per case, and a map's own buildings.
+
+KINDS_CITIES = benchmarks.FAMILIES["contested-kinds-cities"]
+
+
+def test_kinds_cities_play_a_new_city_per_case_and_disjoint_cities_per_split():
+    tuning = benchmarks.make_cases(KINDS_CITIES, "tuning", 6)
+    held = benchmarks.make_cases(KINDS_CITIES, "heldout", 6)
+    names = [c.city.name for c in tuning]
+    assert len(set(names)) == 6 and not set(names) & {c.city.name for c in held}
+    assert [c.city.name for c in benchmarks.make_cases(KINDS_CITIES, "tuning", 6)] == names
+    for c in tuning:
+        assert set(np.unique(c.city.floors)) == {1, 2} and (c.city.code == 0).all()
+        fires = [b for v in c.ignite_at.values() for b in v]
+        assert len(fires) == 2 and c.city.floors[c.ignite_at[0][0]] == 2 and c.random_lambda == 0.0
+
+
+def test_kinds_cities_draw_the_civilians_kind_at_its_share_and_the_feature_tells_it():
+    from agent.decision.features import HIGH
+
+    cases = benchmarks.make_cases(KINDS_CITIES, "tuning", 30)
+    civilians = sum(c.situation == "civilians" for c in cases)
+    assert 15 < civilians < 28  # share 2/3, not ½
+    for c in cases[:8]:
+        f = _first_features(c)
+        assert (f.distance_from_civilian == HIGH) == (c.situation == "centre")
+
+
+def test_a_kinds_layout_on_a_map_raises_a_copy_and_leaves_the_shared_map_alone(maps_dir):
+    layout = benchmarks.KindsLayout(base="test", big_fire_buildings=2)
+    kc = benchmarks.kinds_city(layout, maps_dir)
+    original = benchmarks._map_city(maps_dir / "test")
+    assert (original.floors == 1).all() and (kc.city.floors == 2).sum() > 4
+    assert kc.city.n_buildings == original.n_buildings
+    with pytest.raises(ValueError, match="maps_dir"):
+        benchmarks.kinds_city(dataclasses.replace(layout, city_seed=2))
