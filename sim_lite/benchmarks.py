@@ -88,14 +88,26 @@ class KindsLayout:
     # held-out and training cases play disjoint cities); `blocks` is then ignored for `city_blocks`.
     city_per_case: bool = False
     city_blocks: tuple[tuple[int, int], ...] = ((5, 4),)
-    # The big fire: this many 2-floor buildings lit together (the chosen one and its nearest free 2-floor
-    # neighbours). On a map whose buildings cool fast (the test map) one 2-floor fire is held by one brigade
-    # in half the cases; two side by side need three brigades.
-    big_fire_buildings: int = 1
+    # The big fire of the (centre, civilians) kind: this many 2-floor buildings lit together (the chosen one
+    # and its nearest free 2-floor neighbours). Where one brigade holds a single 2-floor fire too often (the
+    # test map's small buildings, Sakae's 140 m³ tank) a pair of them makes a lone brigade lose it.
+    big_fire_buildings: tuple[int, int] = (1, 1)
     # Share of *civilians* cases. ½ draws the kind as contested-kinds always did; more of them makes every
     # rule that fails there (*nearest to me*, *centre*, *adf*) lose more √B (the family's calibration lever,
     # since the brigade count is fixed at the two the big fire needs).
     civilians_share: float = 0.5
+    # Civilians kind: 0 starts the brigades next to the centre (the small fire the 1-floor one nearest to it);
+    # > 0 starts them this far (fraction of the extent) from the big fire towards the centre, the small fire
+    # nearest to them there. On a large map (Sakae: 0.2 of the extent is 350 m, 9 steps) a fire by the
+    # civilians would otherwise be lost before any brigade could reach it, whatever the rule.
+    start_from_big: float = 0.0
+    # Civilians kind, with `start_from_big`: > 0 lights the small fire on the far side of the brigades' start,
+    # this share of the big fire's distance from it (< 1: still the nearer fire). A brigade strong enough to
+    # put out a small fire at hand in one step (Sakae's tank) then walks away from the big one and back.
+    small_fire_beyond: float = 0.0
+    # Small fires of the (centre, civilians) kind: beyond the first, the 1-floor buildings nearest to it. Two
+    # in the civilians kind draw both brigades of a rule that prefers them away from the big fire.
+    small_fires: tuple[int, int] = (1, 1)
 
 
 KINDS = ("centre", "civilians")
@@ -143,30 +155,33 @@ def generated_city_options(blocks: tuple[int, int]) -> CityOptions:
                        n_fires=0, n_civilians=0, n_brigades=0)
 
 
+_KINDS_FIRES = dict(civilians=(8, 8), waves=1, fires_per_wave=(2, 2), wave_gap=0, random_ignitions=False)
+
+# The benchmark's families (`firebrigade evaluate --benchmark contested` plays these by default).
 FAMILIES: dict[str, ContestedFamily] = {
+    f.name: f for f in (
+        ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
+                        wave_gap=10, map_name="test"),
+        ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
+                        fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
+        ContestedFamily("contested-kinds", "kinds", n_brigades=2, steps=200, layout=KindsLayout(), **_KINDS_FIRES),
+        # The kinds recipe on a new generated city per case; it replaces contested-city and contested-town.
+        ContestedFamily("contested-kinds-cities", "kinds", n_brigades=2, steps=200, **_KINDS_FIRES,
+                        layout=KindsLayout(city_per_case=True, city_blocks=((5, 4), (6, 4), (5, 5)),
+                                           civilians_share=2 / 3)),
+    )
+}
+# Families replaced by a better one on the same kind of city (the README's contested section says which);
+# still playable by name, so earlier figures can be reproduced.
+RETIRED: dict[str, ContestedFamily] = {
     f.name: f for f in (
         ContestedFamily("contested-city", "generated", n_brigades=1, civilians=(5, 15), waves=4,
                         fires_per_wave=(1, 2), wave_gap=20, blocks=((3, 3), (4, 3), (4, 4))),
         ContestedFamily("contested-town", "generated", n_brigades=3, civilians=(15, 30), waves=5,
                         fires_per_wave=(2, 3), wave_gap=20, blocks=((5, 5), (6, 5), (6, 6))),
-        ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
-                        wave_gap=10, map_name="test"),
-        ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
-                        fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
-        ContestedFamily("contested-kinds", "kinds", n_brigades=2, civilians=(8, 8), waves=1, fires_per_wave=(2, 2),
-                        wave_gap=0, steps=200, layout=KindsLayout(), random_ignitions=False),
-        ContestedFamily("contested-kinds-cities", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
-                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
-                        layout=KindsLayout(city_per_case=True, city_blocks=((5, 4), (6, 4), (5, 5)),
-                                          civilians_share=2 / 3)),
-        ContestedFamily("contested-kinds-test", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
-                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
-                        layout=KindsLayout(base="test", big_fire_buildings=2)),
-        ContestedFamily("contested-kinds-sakae", "kinds", n_brigades=2, civilians=(8, 8), waves=1,
-                        fires_per_wave=(2, 2), wave_gap=0, steps=200, random_ignitions=False,
-                        layout=KindsLayout(base="sakae")),
     )
 }
+ALL_FAMILIES = {**FAMILIES, **RETIRED}
 
 
 def family(name: str | ContestedFamily) -> ContestedFamily:
@@ -174,9 +189,9 @@ def family(name: str | ContestedFamily) -> ContestedFamily:
     if isinstance(name, ContestedFamily):
         return name
     try:
-        return FAMILIES[name]
+        return ALL_FAMILIES[name]
     except KeyError:
-        raise ValueError(f"unknown contested family {name!r}; known: {', '.join(FAMILIES)}") from None
+        raise ValueError(f"unknown contested family {name!r}; known: {', '.join(ALL_FAMILIES)}") from None
 
 
 _MAPS: dict[Path, City] = {}
@@ -340,16 +355,30 @@ def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Gene
         z = zones[int(rng.integers(len(zones)))]
         two_floor = free[(city.floors[free] == 2) & (dz[free, z] < layout.zone_r)]
         big = int(rng.choice(two_floor[np.argsort(to_civilian[two_floor], kind="stable")[:2]]))
-        small = int(rng.choice(one_floor[np.argsort(d[one_floor], kind="stable")[:6]]))
+        start = kc.centre
+        if layout.start_from_big > 0:
+            to_centre = kc.centre - xy[big]
+            start = xy[big] + to_centre * min(1.0, layout.start_from_big * extent / float(np.hypot(*to_centre)))
+        aim = start + (start - xy[big]) * layout.small_fire_beyond
+        near_start = np.linalg.norm(xy[one_floor] - aim, axis=1)
+        small = int(rng.choice(one_floor[np.argsort(near_start, kind="stable")[:6]]))
     bigs = [big]
-    if layout.big_fire_buildings > 1:
+    size = layout.big_fire_buildings[KINDS.index(kind)]
+    if size > 1:
         others = free[(city.floors[free] == 2) & (free != big) & (free != small)]
         near = others[np.argsort(np.linalg.norm(xy[others] - xy[big], axis=1), kind="stable")]
-        bigs += [int(b) for b in near[:layout.big_fire_buildings - 1]]
+        bigs += [int(b) for b in near[:size - 1]]
     at = int(rng.integers(layout.small_fire_at[0], layout.small_fire_at[1] + 1))
-    ignite_at = {0: (*bigs, small)} if at == 0 else {0: tuple(bigs), at: (small,)}
-    near_centre = np.argsort(np.linalg.norm(city.road_xy - kc.centre, axis=1), kind="stable")[:layout.start_roads]
-    roads = tuple(int(rng.choice(near_centre)) for _ in range(n_brigades))
+    smalls = [small]
+    extra = layout.small_fires[KINDS.index(kind)] - 1
+    if extra > 0:
+        others = one_floor[(one_floor != small) & ~np.isin(one_floor, bigs)]
+        near = others[np.argsort(np.linalg.norm(xy[others] - xy[small], axis=1), kind="stable")]
+        smalls += [int(b) for b in near[:extra]]
+    ignite_at = {0: (*bigs, *smalls)} if at == 0 else {0: tuple(bigs), at: tuple(smalls)}
+    origin = start if kind == "civilians" else kc.centre
+    near = np.argsort(np.linalg.norm(city.road_xy - origin, axis=1), kind="stable")[:layout.start_roads]
+    roads = tuple(int(rng.choice(near)) for _ in range(n_brigades))
     return kind, tuple(civilians), roads, ignite_at
 
 
@@ -430,5 +459,5 @@ def building_term(result: EpisodeResult) -> float:
     return float(result.score["building_term"])
 
 
-__all__ = ["FAMILIES", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
+__all__ = ["ALL_FAMILIES", "FAMILIES", "RETIRED", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
            "case_env", "family", "kinds_city", "make_cases", "run_case"]

@@ -18,8 +18,9 @@ from tools.progress import StatusLine
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--family", default="contested-city", choices=tuple(benchmarks.FAMILIES),
-                   help="benchmark family (default contested-city)")
+    p.add_argument("--family", default="contested-kinds", choices=tuple(benchmarks.ALL_FAMILIES),
+                   help="benchmark family (default contested-kinds; retired ones too: "
+                        f"{', '.join(benchmarks.RETIRED)})")
     p.add_argument("--cases", type=int, default=12, help="tuning cases (default 12)")
     p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
                    help="world profile (default: the benchmark's, fire hurts civilians)")
@@ -166,6 +167,9 @@ def add_expert_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=150, help="training episodes per run (default 150)")
     p.add_argument("--every", type=int, default=25, help="episodes between checkpoints (default 25)")
     p.add_argument("--training-cases", type=int, default=40, help="training cases (default 40)")
+    p.add_argument("--alpha", type=float, default=0.1, help="SARSA step size of both learners (default 0.1)")
+    p.add_argument("--epsilon", type=float, default=0.2,
+                   help="exploration of both learners at the first episode (default 0.2)")
 
 
 def run_expert(args: argparse.Namespace) -> int:
@@ -174,12 +178,15 @@ def run_expert(args: argparse.Namespace) -> int:
 
     if min(args.cases, args.episodes, args.every, args.training_cases) < 1:
         raise UsageError("--cases, --episodes, --every and --training-cases must be ≥ 1")
+    if not (0.0 < args.alpha <= 1.0 and 0.0 <= args.epsilon <= 1.0):
+        raise UsageError("--alpha must lie in (0, 1], --epsilon in [0, 1]")
     expert = load_qtable(args.expert or default_qtable())
     status = StatusLine(not args.quiet)
     try:
         got = contested.expert_vs_newbie(
             args.family, expert, args.seeds, episodes=args.episodes, every=args.every, check_cases=args.cases,
-            training_cases=args.training_cases, maps_dir=args.maps or default_maps_dir(), profile=args.profile,
+            training_cases=args.training_cases, alpha=args.alpha, epsilon=args.epsilon,
+            maps_dir=args.maps or default_maps_dir(), profile=args.profile,
             on_seed=lambda r: status.show(f"seed {r.seed}: converged at {r.converged_at()}", force=True))
     except (FileNotFoundError, ValueError) as exc:
         raise UsageError(str(exc)) from None
@@ -192,7 +199,8 @@ def run_expert(args: argparse.Namespace) -> int:
     faster = sum(1 for n in needed if n["expert"] < n["newbie"])
     slower = sum(1 for n in needed if n["expert"] > n["newbie"])
     if args.json:
-        print(json.dumps({"family": args.family, "seeds": rows, "expert_faster": faster, "expert_slower": slower}))
+        print(json.dumps({"family": args.family, "alpha": args.alpha, "epsilon": args.epsilon, "seeds": rows,
+                          "expert_faster": faster, "expert_slower": slower}))
         return 0
     print("| seed | expert at 0 / final | expert converged | newbie at 0 / final | newbie converged |")
     print("|---|---|---|---|---|")

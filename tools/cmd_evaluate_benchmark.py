@@ -35,7 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--qtable", type=Path, help="Q-table to evaluate (default: the shipped qtables/pretrained.npz)")
     p.add_argument("--no-qtable", action="store_true", help="evaluate the fixed strategies only")
     p.add_argument("--families", nargs="+", metavar="NAME", default=list(benchmarks.FAMILIES),
-                   help=f"benchmark families (default: all of {', '.join(benchmarks.FAMILIES)})")
+                   help=f"benchmark families (default: all of {', '.join(benchmarks.FAMILIES)}; "
+                        f"retired ones by name: {', '.join(benchmarks.RETIRED)})")
     p.add_argument("--strategies", nargs="+", metavar="NAME",
                    help=f"strategies besides qtable (default: all of {', '.join(STRATEGY_NAMES)})")
     p.add_argument("--seeds", type=int, default=10, help="held-out cases per family (default 10)")
@@ -55,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.first_seed < 0:
         raise UsageError("--seeds must be ≥ 1 and --first-seed ≥ 0")
     for f in args.families:
-        if f not in benchmarks.FAMILIES:
-            raise UsageError(f"unknown family {f!r}; known: {', '.join(benchmarks.FAMILIES)}")
+        if f not in benchmarks.ALL_FAMILIES:
+            raise UsageError(f"unknown family {f!r}; known: {', '.join(benchmarks.ALL_FAMILIES)}")
     names = list(args.strategies) if args.strategies else list(STRATEGY_NAMES)
     for n in names:
         if n not in STRATEGY_NAMES and n != QTABLE:

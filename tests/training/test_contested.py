@@ -17,7 +17,7 @@ from tools import contested
 from tools.cli import main
 
 # Short episodes keep the tests fast; the placement rules are those of the real families.
-SHORT_CITY = dataclasses.replace(benchmarks.FAMILIES["contested-city"], steps=60, blocks=((3, 3),))
+SHORT_CITY = dataclasses.replace(benchmarks.RETIRED["contested-city"], steps=60, blocks=((3, 3),))
 
 
 def _digest(case: benchmarks.ContestedCase) -> tuple:
@@ -184,7 +184,7 @@ def test_perception_is_the_whole_world_unless_line_of_sight_is_asked():
 def test_the_town_family_is_a_larger_city_with_more_civilians_than_the_city_family():
     town = benchmarks.make_cases("contested-town", "tuning", 2)
     city = benchmarks.make_cases("contested-city", "tuning", 2)
-    fam = benchmarks.FAMILIES["contested-town"]
+    fam = benchmarks.RETIRED["contested-town"]
     for case in town:
         assert case.city.n_buildings >= 150  # a 5 × 5 block grid or larger: many buildings share the outcome
         assert fam.civilians[0] <= len(case.civilians) <= fam.civilians[1]
@@ -385,10 +385,18 @@ def test_kinds_cities_draw_the_civilians_kind_at_its_share_and_the_feature_tells
 
 
 def test_a_kinds_layout_on_a_map_raises_a_copy_and_leaves_the_shared_map_alone(maps_dir):
-    layout = benchmarks.KindsLayout(base="test", big_fire_buildings=2)
+    layout = benchmarks.KindsLayout(base="test", big_fire_buildings=(2, 2))
     kc = benchmarks.kinds_city(layout, maps_dir)
     original = benchmarks._map_city(maps_dir / "test")
     assert (original.floors == 1).all() and (kc.city.floors == 2).sum() > 4
     assert kc.city.n_buildings == original.n_buildings
     with pytest.raises(ValueError, match="maps_dir"):
         benchmarks.kinds_city(dataclasses.replace(layout, city_seed=2))
+
+
+def test_retired_families_leave_the_default_benchmark_but_stay_playable_by_name():
+    assert not set(benchmarks.RETIRED) & set(benchmarks.FAMILIES)
+    assert {"contested-kinds", "contested-kinds-cities"} <= set(benchmarks.FAMILIES)
+    assert benchmarks.family("contested-city") is benchmarks.RETIRED["contested-city"]
+    with pytest.raises(ValueError, match="contested-town"):
+        benchmarks.family("contested-nowhere")  # the error names the retired ones as well
