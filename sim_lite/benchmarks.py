@@ -181,7 +181,21 @@ RETIRED: dict[str, ContestedFamily] = {
                         fires_per_wave=(2, 3), wave_gap=20, blocks=((5, 5), (6, 5), (6, 6))),
     )
 }
-ALL_FAMILIES = {**FAMILIES, **RETIRED}
+# The kinds recipe on the real maps, measured and left out of the benchmark (no headroom that carries; the
+# README's contested section has the figures); playable by name.
+TRIALS: dict[str, ContestedFamily] = {
+    f.name: f for f in (
+        # 37 buildings within 190 m: both brigades reach every fire in 1–3 steps, so no first choice loses.
+        ContestedFamily("contested-kinds-test", "kinds", n_brigades=2, steps=200, **_KINDS_FIRES,
+                        layout=KindsLayout(base="test", big_fire_buildings=(2, 2))),
+        # Sakae's tank (140 m³, 12 m³ a step) lets one brigade hold a 2-floor fire in 2 of 3 cases; the
+        # civilians kind starts the brigades 0.03 of the extent (52 m) from the big fire, two small fires beyond.
+        ContestedFamily("contested-kinds-sakae", "kinds", n_brigades=2, steps=300, **_KINDS_FIRES,
+                        layout=KindsLayout(base="sakae", start_from_big=0.03, small_fire_beyond=0.8,
+                                           small_fires=(1, 2))),
+    )
+}
+ALL_FAMILIES = {**FAMILIES, **RETIRED, **TRIALS}
 
 
 def family(name: str | ContestedFamily) -> ContestedFamily:
@@ -459,5 +473,5 @@ def building_term(result: EpisodeResult) -> float:
     return float(result.score["building_term"])
 
 
-__all__ = ["ALL_FAMILIES", "FAMILIES", "RETIRED", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
+__all__ = ["ALL_FAMILIES", "FAMILIES", "RETIRED", "TRIALS", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
            "case_env", "family", "kinds_city", "make_cases", "run_case"]

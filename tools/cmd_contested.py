@@ -19,8 +19,8 @@ from tools.progress import StatusLine
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--family", default="contested-kinds", choices=tuple(benchmarks.ALL_FAMILIES),
-                   help="benchmark family (default contested-kinds; retired ones too: "
-                        f"{', '.join(benchmarks.RETIRED)})")
+                   help="benchmark family (default contested-kinds; retired and trial ones too: "
+                        f"{', '.join([*benchmarks.RETIRED, *benchmarks.TRIALS])})")
     p.add_argument("--cases", type=int, default=12, help="tuning cases (default 12)")
     p.add_argument("--profile", choices=tuple(benchmarks.PROFILE_LAMBDA), default=benchmarks.DEFAULT_PROFILE,
                    help="world profile (default: the benchmark's, fire hurts civilians)")

@@ -395,8 +395,23 @@ def test_a_kinds_layout_on_a_map_raises_a_copy_and_leaves_the_shared_map_alone(m
 
 
 def test_retired_families_leave_the_default_benchmark_but_stay_playable_by_name():
-    assert not set(benchmarks.RETIRED) & set(benchmarks.FAMILIES)
+    assert not (set(benchmarks.RETIRED) | set(benchmarks.TRIALS)) & set(benchmarks.FAMILIES)
     assert {"contested-kinds", "contested-kinds-cities"} <= set(benchmarks.FAMILIES)
     assert benchmarks.family("contested-city") is benchmarks.RETIRED["contested-city"]
     with pytest.raises(ValueError, match="contested-town"):
         benchmarks.family("contested-nowhere")  # the error names the retired ones as well
+
+
+def test_the_sakae_trial_starts_the_civilians_kind_by_the_big_fire_with_two_small_fires(maps_dir):
+    fam = benchmarks.TRIALS["contested-kinds-sakae"]
+    cases = benchmarks.make_cases(fam, "tuning", 8, maps_dir=maps_dir)
+    civ = [c for c in cases if c.situation == "civilians"]
+    assert civ and len(civ) < len(cases)
+    for c in civ:
+        xy, roads = c.city.building_xy, c.city.road_xy
+        big, smalls = c.ignite_at[0][0], [b for v in c.ignite_at.values() for b in v][1:]
+        assert len(smalls) == 2 and all(c.city.floors[b] == 1 for b in smalls)
+        start = roads[list(c.brigade_roads)].mean(axis=0)
+        d_big = np.linalg.norm(xy[big] - start)
+        assert d_big < 0.06 * np.hypot(*(xy.max(0) - xy.min(0)))  # next to the big fire, not at the centre
+        assert len(set(smalls)) == 2 and not set(smalls) & set(c.civilians)
