@@ -37,7 +37,10 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    just now it stands at the lookout that sees most. A goal is kept against mates with higher ids heading
    the same way: a radio mate learns of our goal a step late, and two brigades that picked the same lookout
    would otherwise both drop it, and pick the same next one, step after step. A radio brigade that knows
-   no fire at its first decision waits a step for its mates' first reports instead of walking off.
+   no fire at its first decision waits a step for its mates' first reports instead of walking off. With no
+   fire known, all but `ROAMING_BRIGADES` hold *stations*, the lookouts that together see the most floor
+   area, so a fire in a big building is seen the step it starts; the others patrol. Only where those few
+   stations see a good share of the city (the test map, not Sakae).
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
 """
 
@@ -103,6 +106,13 @@ KEEP_LOOKOUT_FROM = 4
 LOOKOUT_AFTER = 8
 #: A teammate's status older than this many steps is ignored (it may have left or lost its connection).
 STATUS_MAX_AGE = 2
+#: With no fire known, all brigades but this many hold the lookouts that together see the most floor area
+#: (`TacticalMap.stations`), and these patrol. Live (test map, kernel seed 2) big building 959 lit while four
+#: patrolling brigades stood 38-91 m from it; it was put out when seen a step later, lost when seen 2-4 later.
+ROAMING_BRIGADES = 2
+#: Stations are held only if together they see at least this share of the inflammable floor area: two see
+#: half the test map; on Sakae ten see a fifth, and holding them would leave the search to two brigades.
+STATION_MIN_SHARE = 0.4
 
 
 # ------------------------------------------------------------------------------------------- commands
@@ -260,6 +270,7 @@ class TacticalMap:
         cap = np.array([HEAT_CAPACITY.get(int(m), HEAT_CAPACITY[2]) for m in static.material], dtype=np.float64)
         self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
         self._vantage: dict[int, np.ndarray] = {}
+        self._stations: dict[int, tuple[list[int], float]] = {}
         self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
@@ -281,6 +292,10 @@ class TacticalMap:
         self.lookout_building = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
         self.lookout_pos = {int(k): i for i, k in enumerate(cand)}
         self.lookout_xy = graph.xy[self.lookouts] if cand else np.zeros((0, 2))
+        self.lookout_x = self.lookout_xy[:, 0].copy()  # columns: the patrol's distances in few array operations
+        self.lookout_y = self.lookout_xy[:, 1].copy()
+        #: Per start area, the lookouts a patrol weighs by path length: (lookout positions, steps of travel).
+        self.local_lookouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         # Outgoing edges with their lengths, for the bounded searches of the patrol.
         self._out: list[list[tuple[int, float]]] = [[] for _ in range(n)]
         for v, incoming in enumerate(graph._incoming):
@@ -292,6 +307,29 @@ class TacticalMap:
         self.routes: dict[tuple[int, int], Any] = {}
         #: `_stale_weights` before the mates' views are masked, for the (view, last_seen, time) it was made for.
         self.stale_base: tuple[tuple[Any, ...], np.ndarray] | None = None
+
+    def stations(self, k: int) -> tuple[list[int], float]:
+        """Area indices of at most `k` lookouts that together see the most inflammable floor area, picked
+        greedily (best first; fewer when they already see all of it), and the share of that area they see."""
+        hit = self._stations.get(k)
+        if hit is None:
+            st = self.static
+            area = (st.ground_area * st.floors * st.inflammable).astype(np.float64)
+            sees = np.zeros((self.lookouts.size, st.n_buildings), dtype=bool)
+            sees[self.lookout_row, self.lookout_building] = True
+            unseen = area.copy()
+            chosen: list[int] = []
+            for _ in range(k):
+                gain = sees @ unseen
+                best = int(np.argmax(gain)) if gain.size else 0
+                if not gain.size or gain[best] <= 0:
+                    break
+                chosen.append(int(self.lookouts[best]))
+                unseen[sees[best]] = 0.0
+            total = float(area.sum())
+            hit = (chosen, 1.0 - float(unseen.sum()) / total if total > 0 else 0.0)
+            self._stations[k] = hit
+        return hit
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
         """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
@@ -454,7 +492,7 @@ class TacticalMap:
         if not self.hopeless:
             return view
         idx = np.fromiter(self.hopeless, dtype=np.int64)
-        if not on_fire(view.fieryness[idx]).any():
+        if not np.count_nonzero(on_fire(view.fieryness[idx])):
             return view
         fier = view.fieryness.copy()
         fier[idx] = UNBURNT
@@ -643,7 +681,7 @@ def _choose_without(s: Situation, view: FireView, masked: np.ndarray) -> int | N
     """The strategy asked again with the `masked` fires hidden; None when no fire is left."""
     fier = view.fieryness.copy()
     fier[masked] = UNBURNT
-    if not on_fire(fier).any():
+    if not np.count_nonzero(on_fire(fier)):
         return None
     return s.chooser.choose(replace(view, fieryness=fier))
 
@@ -764,35 +802,47 @@ def _patrol(s: Situation, here: int) -> Command:
         # Live (test map, kernel seeds 1 and 3) the radio team's first patrol step led two brigades away from
         # the big initial fire their mates reported a step later, and it burnt out.
         return _post(s, "rest", None, Rest("first step: waiting for the mates' reports"))
+    watch = _station(s, here)
+    if watch is not None:
+        return watch
     goal = tm.area_index(mem.goal)
     if goal is not None and goal != here:
         keep = _stale_weights(s, yield_to=lambda mate: mate < s.me.id)
-        if keep[tm.sight.sees(goal)].sum() > 0:
+        if np.count_nonzero(keep[tm.sight.sees(goal)]):  # weights are never negative: a sum > 0
             path = _follow(s, here, goal)
             if path is not None and len(path) > 1:
                 return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
     weight = _stale_weights(s)
     mem.goal = None
     value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
-    station = not (value > 0).any()
+    station = not np.count_nonzero(value)  # the weights are never negative
     if station:  # everything seen just now: stand where we see the most that no mate sees
         value = np.bincount(tm.lookout_row, weights=_coverage_weights(s)[tm.lookout_building],
                             minlength=tm.lookouts.size)
-    xy = tm.graph.xy[here] if s.me.xy is None else np.asarray(s.me.xy, dtype=np.float64)
-    steps = DETOUR * np.hypot(*(tm.lookout_xy - xy).T) / TRAVEL_MM_PER_STEP
+    x, y = map(float, tm.graph.xy[here] if s.me.xy is None else s.me.xy)
+    dx, dy = tm.lookout_x - x, tm.lookout_y - y
+    steps = DETOUR * np.hypot(dx, dy) / TRAVEL_MM_PER_STEP
     dist, prev = tm.reach(here, LOCAL_REACH_STEPS * TRAVEL_MM_PER_STEP)
-    local = [(tm.lookout_pos[k], d) for k, d in dist.items() if k in tm.lookout_pos]
-    for pos, d in local:
-        steps[pos] = d / TRAVEL_MM_PER_STEP
+    local = tm.local_lookouts.get(here)
+    if local is None:
+        near = [(tm.lookout_pos[k], d) for k, d in dist.items() if k in tm.lookout_pos]
+        local = tm.local_lookouts[here] = (np.array([p for p, _ in near], dtype=np.int64),
+                                           np.array([d for _, d in near], dtype=np.float64) / TRAVEL_MM_PER_STEP)
+    steps[local[0]] = local[1]
     score = value / (1.0 + steps)
-    mates = np.array([st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None], dtype=np.float64)
-    if mates.size:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
-        d_me = np.einsum("ij,ij->i", tm.lookout_xy - xy, tm.lookout_xy - xy)
-        d_mate = ((tm.lookout_xy[:, None, :] - mates.reshape(-1, 2)[None, :, :]) ** 2).sum(axis=2).min(axis=1)
-        score[d_mate < d_me] *= MATES_LOOKOUT_FACTOR
+    mates = [st.xy for _, st in s.board.mates(s.me.id, s.time) if st.xy is not None]
+    if mates:  # a lookout nearer to a mate is the mate's to visit: the team spreads over the city
+        if len(mates) == 1:  # one mate: no 2-D arrays
+            mx, my = tm.lookout_x - float(mates[0][0]), tm.lookout_y - float(mates[0][1])
+            d_mate = mx * mx + my * my
+        else:
+            m = np.array(mates, dtype=np.float64).reshape(-1, 2)
+            mx, my = tm.lookout_x[:, None] - m[:, 0], tm.lookout_y[:, None] - m[:, 1]
+            d_mate = (mx * mx + my * my).min(axis=1)
+        score[d_mate < dx * dx + dy * dy] *= MATES_LOOKOUT_FACTOR
     if here in tm.lookout_pos and not station:
         score[tm.lookout_pos[here]] = 0.0  # what it sees, we see now
-    best = int(np.argmax(score))
+    best = int(score.argmax())
     if score[best] <= 0:
         return _post(s, "rest", None, Rest("nothing reachable to search"))
     target = int(tm.lookouts[best])
@@ -810,6 +860,30 @@ def _patrol(s: Situation, here: int) -> Command:
         tm.unreachable_lookout(best)
         return _post(s, "rest", None, Rest("nothing reachable to search"))
     return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {goal_id}"), target)
+
+
+def _station(s: Situation, here: int) -> Command | None:
+    """With no fire known, the brigade of id rank r (among itself and the mates it hears) holds the team's
+    station r while r < team size − `ROAMING_BRIGADES`; None for the others, when a fire is known, or when
+    the stations see too little of the city (`STATION_MIN_SHARE`)."""
+    holders = s.team_size - ROAMING_BRIGADES
+    if holders <= 0 or on_fire(s.view.fieryness).any():
+        return None
+    stations, share = s.map.stations(holders)
+    if share < STATION_MIN_SHARE:
+        return None
+    team = sorted({s.me.id, *(mate for mate, _ in s.board.mates(s.me.id, s.time))})
+    rank = team.index(s.me.id)
+    if rank >= len(stations):
+        return None
+    goal = stations[rank]
+    if goal == here:
+        return _post(s, "patrol", None, Rest("hold a station"), here)
+    path = _follow(s, here, goal)
+    if path is None or len(path) < 2:
+        return None
+    s.memory.goal = int(s.map.graph.ids[goal])
+    return _post(s, "patrol", None, Move(tuple(path), reason=f"station {s.memory.goal}"), goal)
 
 
 def _follow(s: Situation, here: int, goal: int) -> list[int] | None:
@@ -835,9 +909,13 @@ def _mask_mates_view(s: Situation, weight: np.ndarray, yield_to: Callable[[int],
     """Zero what mates see from where they stand, and from where they head (only the mates we `yield_to`,
     if given)."""
     tm = s.map
-    areas = [a for mate, st in s.board.mates(s.me.id, s.time)
-             for a in ((st.goal if yield_to is None or yield_to(mate) else None), tm.area_index(st.area))
-             if a is not None]
+    index = tm.graph.index
+    areas = []
+    for mate, st in s.board.mates(s.me.id, s.time):
+        if st.goal is not None and (yield_to is None or yield_to(mate)):
+            areas.append(st.goal)
+        if st.area is not None and (a := index.get(int(st.area))) is not None:
+            areas.append(a)
     if len(areas) > 8:  # a big team: one gather
         weight[tm.sight.sees_any(areas)] = 0.0
         return
@@ -856,15 +934,15 @@ def _stale_weights(s: Situation, yield_to: Callable[[int], bool] | None = None) 
         _mask_mates_view(s, weight, yield_to)
         return weight
     seen = s.last_seen
-    age = (s.time - seen).astype(np.float64)
-    age[seen < 0] = STALE_CAP + REVISIT_STEPS
+    # Steps unseen beyond REVISIT_STEPS, capped (never seen: the cap); whole numbers, so exact in float64.
+    age = float(s.time - REVISIT_STEPS) - seen
+    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
+    weight[seen < 0] = STALE_CAP
     # Squared: a building twice as stale is worth four times the look, so far corners are not starved by
     # the near streets that re-age every few steps.
-    age -= REVISIT_STEPS
-    weight = np.minimum(np.maximum(age, 0.0, out=age), float(STALE_CAP), out=age)
     weight *= weight
     fier = s.view.fieryness
-    burning = np.flatnonzero(on_fire(fier))
+    burning = on_fire(fier).nonzero()[0]
     if burning.size:  # fires spread to their neighbours: look there first
         st = tm.static
         near = np.concatenate([st.neighbour_idx[st.neighbour_ptr[b]:st.neighbour_ptr[b + 1]] for b in burning])
