@@ -415,3 +415,10 @@ def test_the_sakae_trial_starts_the_civilians_kind_by_the_big_fire_with_two_smal
         d_big = np.linalg.norm(xy[big] - start)
         assert d_big < 0.06 * np.hypot(*(xy.max(0) - xy.min(0)))  # next to the big fire, not at the centre
         assert len(set(smalls)) == 2 and not set(smalls) & set(c.civilians)
+
+
+def test_expert_vs_newbie_names_a_bad_step_size_or_exploration_in_one_line(capsys):
+    for bad in (["--alpha", "0"], ["--epsilon", "-0.1"]):
+        assert main(["experiment", "contested-expert-vs-newbie", "--family", "contested-kinds", *bad]) == 2
+        err = capsys.readouterr().err
+        assert "--alpha" in err and "Traceback" not in err
