@@ -80,6 +80,34 @@ class KindsLayout:
     small_fire_at: tuple[int, int] = (0, 3)  # the 1-floor fire's ignition step, inclusive
     refuge_d: float = 0.25  # the refuge is the building nearest this distance from the centre
     start_roads: int = 6  # brigades start on roads among this many nearest the centre
+    # Where the city comes from: "generated" (an all-wood 1-floor city from `blocks` and `city_seed`) or the
+    # name of an RCRS map folder (its own buildings and roads; test and Sakae are all-wood 1-floor too), whose
+    # centre and zones the layout raises to 2 floors the same way.
+    base: str = "generated"
+    # Generated base only: a new city per case (its seed and block grid drawn from the case's seed, so tuning,
+    # held-out and training cases play disjoint cities); `blocks` is then ignored for `city_blocks`.
+    city_per_case: bool = False
+    city_blocks: tuple[tuple[int, int], ...] = ((5, 4),)
+    # The big fire of the (centre, civilians) kind: this many 2-floor buildings lit together (the chosen one
+    # and its nearest free 2-floor neighbours). Where one brigade holds a single 2-floor fire too often (the
+    # test map's small buildings, Sakae's 140 m³ tank) a pair of them makes a lone brigade lose it.
+    big_fire_buildings: tuple[int, int] = (1, 1)
+    # Share of *civilians* cases. ½ draws the kind as contested-kinds always did; more of them makes every
+    # rule that fails there (*nearest to me*, *centre*, *adf*) lose more √B (the family's calibration lever,
+    # since the brigade count is fixed at the two the big fire needs).
+    civilians_share: float = 0.5
+    # Civilians kind: 0 starts the brigades next to the centre (the small fire the 1-floor one nearest to it);
+    # > 0 starts them this far (fraction of the extent) from the big fire towards the centre, the small fire
+    # nearest to them there. On a large map (Sakae: 0.2 of the extent is 350 m, 9 steps) a fire by the
+    # civilians would otherwise be lost before any brigade could reach it, whatever the rule.
+    start_from_big: float = 0.0
+    # Civilians kind, with `start_from_big`: > 0 lights the small fire on the far side of the brigades' start,
+    # this share of the big fire's distance from it (< 1: still the nearer fire). A brigade strong enough to
+    # put out a small fire at hand in one step (Sakae's tank) then walks away from the big one and back.
+    small_fire_beyond: float = 0.0
+    # Small fires of the (centre, civilians) kind: beyond the first, the 1-floor buildings nearest to it. Two
+    # in the civilians kind draw both brigades of a rule that prefers them away from the big fire.
+    small_fires: tuple[int, int] = (1, 1)
 
 
 KINDS = ("centre", "civilians")
@@ -127,20 +155,47 @@ def generated_city_options(blocks: tuple[int, int]) -> CityOptions:
                        n_fires=0, n_civilians=0, n_brigades=0)
 
 
+_KINDS_FIRES = dict(civilians=(8, 8), waves=1, fires_per_wave=(2, 2), wave_gap=0, random_ignitions=False)
+
+# The benchmark's families (`firebrigade evaluate --benchmark contested` plays these by default).
 FAMILIES: dict[str, ContestedFamily] = {
+    f.name: f for f in (
+        ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
+                        wave_gap=10, map_name="test"),
+        ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
+                        fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
+        ContestedFamily("contested-kinds", "kinds", n_brigades=2, steps=200, layout=KindsLayout(), **_KINDS_FIRES),
+        # The kinds recipe on a new generated city per case; it replaces contested-city and contested-town.
+        ContestedFamily("contested-kinds-cities", "kinds", n_brigades=2, steps=200, **_KINDS_FIRES,
+                        layout=KindsLayout(city_per_case=True, city_blocks=((5, 4), (6, 4), (5, 5)),
+                                           civilians_share=2 / 3)),
+    )
+}
+# Families replaced by a better one on the same kind of city (the README's contested section says which);
+# still playable by name, so earlier figures can be reproduced.
+RETIRED: dict[str, ContestedFamily] = {
     f.name: f for f in (
         ContestedFamily("contested-city", "generated", n_brigades=1, civilians=(5, 15), waves=4,
                         fires_per_wave=(1, 2), wave_gap=20, blocks=((3, 3), (4, 3), (4, 4))),
         ContestedFamily("contested-town", "generated", n_brigades=3, civilians=(15, 30), waves=5,
                         fires_per_wave=(2, 3), wave_gap=20, blocks=((5, 5), (6, 5), (6, 6))),
-        ContestedFamily("contested-test", "map", n_brigades=1, civilians=(5, 10), waves=6, fires_per_wave=(2, 3),
-                        wave_gap=10, map_name="test"),
-        ContestedFamily("contested-sakae", "map", n_brigades=3, civilians=(15, 30), waves=5,
-                        fires_per_wave=(2, 3), wave_gap=20, map_name="sakae"),
-        ContestedFamily("contested-kinds", "kinds", n_brigades=2, civilians=(8, 8), waves=1, fires_per_wave=(2, 2),
-                        wave_gap=0, steps=200, layout=KindsLayout(), random_ignitions=False),
     )
 }
+# The kinds recipe on the real maps, measured and left out of the benchmark (no headroom that carries; the
+# README's contested section has the figures); playable by name.
+TRIALS: dict[str, ContestedFamily] = {
+    f.name: f for f in (
+        # 37 buildings within 190 m: both brigades reach every fire in 1–3 steps, so no first choice loses.
+        ContestedFamily("contested-kinds-test", "kinds", n_brigades=2, steps=200, **_KINDS_FIRES,
+                        layout=KindsLayout(base="test", big_fire_buildings=(2, 2))),
+        # Sakae's tank (140 m³, 12 m³ a step) lets one brigade hold a 2-floor fire in 2 of 3 cases; the
+        # civilians kind starts the brigades 0.03 of the extent (52 m) from the big fire, two small fires beyond.
+        ContestedFamily("contested-kinds-sakae", "kinds", n_brigades=2, steps=300, **_KINDS_FIRES,
+                        layout=KindsLayout(base="sakae", start_from_big=0.03, small_fire_beyond=0.8,
+                                           small_fires=(1, 2))),
+    )
+}
+ALL_FAMILIES = {**FAMILIES, **RETIRED, **TRIALS}
 
 
 def family(name: str | ContestedFamily) -> ContestedFamily:
@@ -148,9 +203,9 @@ def family(name: str | ContestedFamily) -> ContestedFamily:
     if isinstance(name, ContestedFamily):
         return name
     try:
-        return FAMILIES[name]
+        return ALL_FAMILIES[name]
     except KeyError:
-        raise ValueError(f"unknown contested family {name!r}; known: {', '.join(FAMILIES)}") from None
+        raise ValueError(f"unknown contested family {name!r}; known: {', '.join(ALL_FAMILIES)}") from None
 
 
 _MAPS: dict[Path, City] = {}
@@ -217,17 +272,30 @@ class KindsCity:
     centre: np.ndarray  # [2] mm
 
 
-_KINDS_CITIES: dict[KindsLayout, KindsCity] = {}
+_KINDS_CITIES: dict[tuple[KindsLayout, Path | None], KindsCity] = {}
+_KINDS_CITY_CACHE = 64  # per-case cities: keep the most recent ones only (each holds a fire model)
 
 
-def kinds_city(layout: KindsLayout) -> KindsCity:
-    """The layout's fixed city (built once; cases share it and never change it)."""
-    if layout in _KINDS_CITIES:
-        return _KINDS_CITIES[layout]
-    options = CityOptions(blocks=layout.blocks, lots_per_block=3, rows_per_block=2, floors=(1,), floor_probs=(1.0,),
-                          materials=(0,), material_probs=(1.0,), n_refuges=0, n_hydrants=2, n_fires=0,
-                          n_civilians=0, n_brigades=0)
-    city = generate_city(np.random.default_rng([7200, layout.city_seed]), options)
+def kinds_city(layout: KindsLayout, maps_dir: Path | None = None) -> KindsCity:
+    """The layout's city, its centre and four zones raised to 2 floors (built once per layout; cases share it
+    and never change it). A map base is copied from `maps_dir`/`layout.base`, never changed in place."""
+    import copy
+
+    key = (layout, None if layout.base == "generated" else Path(maps_dir or ".").resolve())
+    if key in _KINDS_CITIES:
+        return _KINDS_CITIES[key]
+    if layout.base == "generated":
+        options = CityOptions(blocks=layout.blocks, lots_per_block=3, rows_per_block=2, floors=(1,),
+                              floor_probs=(1.0,), materials=(0,), material_probs=(1.0,), n_refuges=0, n_hydrants=2,
+                              n_fires=0, n_civilians=0, n_brigades=0)
+        city = generate_city(np.random.default_rng([7200, layout.city_seed]), options)
+        name = f"contested-kinds-{layout.blocks[0]}x{layout.blocks[1]}-{layout.city_seed}"
+    else:
+        if maps_dir is None:
+            raise ValueError(f"a kinds layout on map {layout.base!r} needs the folder holding {layout.base}/ (maps_dir)")
+        city = copy.deepcopy(_map_city(Path(maps_dir) / layout.base))
+        city.__dict__.pop("_static", None)  # derived from the floors raised below
+        name = f"contested-kinds-{layout.base}"
     xy = city.building_xy
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre = (lo + hi) / 2.0
@@ -237,14 +305,27 @@ def kinds_city(layout: KindsLayout) -> KindsCity:
     zones = np.array([centre + layout.zone_d * extent * diagonal * np.array(sign, dtype=np.float64)
                       for sign in ((-1, -1), (1, -1), (-1, 1), (1, 1))])
     from_zone = np.linalg.norm(xy[:, None, :] - zones[None, :, :], axis=2) / extent
-    city.floors[(from_centre < layout.centre_r) | (from_zone.min(axis=1) < layout.zone_r)] = 2
-    refuge = int(np.argmin(np.abs(from_centre - layout.refuge_d)))
-    city.building_urn[refuge] = REFUGE
-    city.scenario = replace(city.scenario, refuges=(int(city.building_ids[refuge]),))
-    city.name = f"contested-kinds-{layout.blocks[0]}x{layout.blocks[1]}-{layout.city_seed}"
+    raised = ((from_centre < layout.centre_r) | (from_zone.min(axis=1) < layout.zone_r)) \
+        & (city.building_urn == BUILDING)
+    city.floors[raised] = 2
+    if layout.base == "generated" or not np.any(city.building_urn == REFUGE):
+        refuge = int(np.argmin(np.abs(from_centre - layout.refuge_d)))
+        city.building_urn[refuge] = REFUGE
+        city.scenario = replace(city.scenario, refuges=(int(city.building_ids[refuge]),))
+    city.name = name
     out = KindsCity(city, from_centre, from_zone, centre)
-    _KINDS_CITIES[layout] = out
+    if layout.city_per_case and len(_KINDS_CITIES) >= _KINDS_CITY_CACHE:
+        _KINDS_CITIES.pop(next(iter(_KINDS_CITIES)))
+    _KINDS_CITIES[key] = out
     return out
+
+
+def case_layout(layout: KindsLayout, rng: np.random.Generator) -> KindsLayout:
+    """The layout of one case: itself, or (`city_per_case`) with a city seed and block grid drawn from `rng`."""
+    if not layout.city_per_case:
+        return layout
+    blocks = layout.city_blocks[int(rng.integers(len(layout.city_blocks)))]
+    return replace(layout, blocks=blocks, city_seed=int(rng.integers(1, 2**31 - 1)))
 
 
 def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Generator, n_brigades: int
@@ -263,7 +344,10 @@ def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Gene
     to_civilian = np.min(np.linalg.norm(xy[:, None, :] - xy[civilians][None, :, :], axis=2), axis=1) / extent
     free = ordinary[~np.isin(ordinary, civilians)]
     one_floor = free[city.floors[free] == 1]
-    kind = KINDS[int(rng.integers(len(KINDS)))]
+    if layout.civilians_share == 0.5:
+        kind = KINDS[int(rng.integers(len(KINDS)))]
+    else:
+        kind = "civilians" if rng.random() < layout.civilians_share else "centre"
     if kind == "centre":
         # A decoy must exist: a 1-floor building beyond the far edge, yet nearer to a civilian than the big fire.
         def decoys(b: int) -> np.ndarray:
@@ -278,14 +362,37 @@ def draw_kinds_placement(layout: KindsLayout, kc: KindsCity, rng: np.random.Gene
         pool = decoys(big)
         small = int(rng.choice(pool[np.argsort(to_civilian[pool], kind="stable")[:8]]))
     else:
-        z = int(rng.integers(dz.shape[1]))
+        # A zone holding a free 2-floor building (every zone of a generated city does; a small map may not).
+        zones = [z for z in range(dz.shape[1]) if np.any((city.floors[free] == 2) & (dz[free, z] < layout.zone_r))]
+        if not zones:
+            raise ValueError(f"layout {layout} leaves no free 2-floor building in any civilian zone")
+        z = zones[int(rng.integers(len(zones)))]
         two_floor = free[(city.floors[free] == 2) & (dz[free, z] < layout.zone_r)]
         big = int(rng.choice(two_floor[np.argsort(to_civilian[two_floor], kind="stable")[:2]]))
-        small = int(rng.choice(one_floor[np.argsort(d[one_floor], kind="stable")[:6]]))
+        start = kc.centre
+        if layout.start_from_big > 0:
+            to_centre = kc.centre - xy[big]
+            start = xy[big] + to_centre * min(1.0, layout.start_from_big * extent / float(np.hypot(*to_centre)))
+        aim = start + (start - xy[big]) * layout.small_fire_beyond
+        near_start = np.linalg.norm(xy[one_floor] - aim, axis=1)
+        small = int(rng.choice(one_floor[np.argsort(near_start, kind="stable")[:6]]))
+    bigs = [big]
+    size = layout.big_fire_buildings[KINDS.index(kind)]
+    if size > 1:
+        others = free[(city.floors[free] == 2) & (free != big) & (free != small)]
+        near = others[np.argsort(np.linalg.norm(xy[others] - xy[big], axis=1), kind="stable")]
+        bigs += [int(b) for b in near[:size - 1]]
     at = int(rng.integers(layout.small_fire_at[0], layout.small_fire_at[1] + 1))
-    ignite_at = {0: (big, small)} if at == 0 else {0: (big,), at: (small,)}
-    near_centre = np.argsort(np.linalg.norm(city.road_xy - kc.centre, axis=1), kind="stable")[:layout.start_roads]
-    roads = tuple(int(rng.choice(near_centre)) for _ in range(n_brigades))
+    smalls = [small]
+    extra = layout.small_fires[KINDS.index(kind)] - 1
+    if extra > 0:
+        others = one_floor[(one_floor != small) & ~np.isin(one_floor, bigs)]
+        near = others[np.argsort(np.linalg.norm(xy[others] - xy[small], axis=1), kind="stable")]
+        smalls += [int(b) for b in near[:extra]]
+    ignite_at = {0: (*bigs, *smalls)} if at == 0 else {0: tuple(bigs), at: tuple(smalls)}
+    origin = start if kind == "civilians" else kc.centre
+    near = np.argsort(np.linalg.norm(city.road_xy - origin, axis=1), kind="stable")[:layout.start_roads]
+    roads = tuple(int(rng.choice(near)) for _ in range(n_brigades))
     return kind, tuple(civilians), roads, ignite_at
 
 
@@ -305,10 +412,23 @@ def make_cases(name: str | ContestedFamily, split: str, count: int, first: int =
         rng = np.random.default_rng([SPLITS[split], tag, k])
         situation = ""
         if fam.kind == "kinds":
-            layout = fam.layout or KindsLayout()
-            city = kinds_city(layout).city
-            config, steps = FireConfig(), fam.steps
-            situation, civilians, roads, ignite_at = draw_kinds_placement(layout, kinds_city(layout), rng, brigades)
+            layout = case_layout(fam.layout or KindsLayout(), rng)
+            kc, config, steps = None, FireConfig(), fam.steps
+            for _ in range(20):  # a per-case city that leaves no decoy is skipped for the next seed
+                kc = kinds_city(layout, maps_dir)
+                try:
+                    situation, civilians, roads, ignite_at = draw_kinds_placement(layout, kc, rng, brigades)
+                    break
+                except ValueError:
+                    if not layout.city_per_case:
+                        raise
+                    layout = case_layout(layout, rng)
+            else:
+                raise ValueError(f"family {fam.name}: 20 cities in a row left no centre fire with a decoy")
+            city = kc.city
+            if layout.base != "generated":
+                cfg = read_map_config(Path(maps_dir) / layout.base)
+                config, steps = cfg.fire_config, min(fam.steps, cfg.timesteps)
         elif fam.kind == "generated":
             blocks = fam.blocks[int(rng.integers(len(fam.blocks)))]
             city = generate_city(rng, generated_city_options(blocks))
@@ -353,5 +473,5 @@ def building_term(result: EpisodeResult) -> float:
     return float(result.score["building_term"])
 
 
-__all__ = ["FAMILIES", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
+__all__ = ["ALL_FAMILIES", "FAMILIES", "RETIRED", "TRIALS", "KINDS", "SPLITS", "ContestedCase", "ContestedFamily", "KindsLayout", "building_term",
            "case_env", "family", "kinds_city", "make_cases", "run_case"]

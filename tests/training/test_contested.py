@@ -17,7 +17,7 @@ from tools import contested
 from tools.cli import main
 
 # Short episodes keep the tests fast; the placement rules are those of the real families.
-SHORT_CITY = dataclasses.replace(benchmarks.FAMILIES["contested-city"], steps=60, blocks=((3, 3),))
+SHORT_CITY = dataclasses.replace(benchmarks.RETIRED["contested-city"], steps=60, blocks=((3, 3),))
 
 
 def _digest(case: benchmarks.ContestedCase) -> tuple:
@@ -184,7 +184,7 @@ def test_perception_is_the_whole_world_unless_line_of_sight_is_asked():
 def test_the_town_family_is_a_larger_city_with_more_civilians_than_the_city_family():
     town = benchmarks.make_cases("contested-town", "tuning", 2)
     city = benchmarks.make_cases("contested-city", "tuning", 2)
-    fam = benchmarks.FAMILIES["contested-town"]
+    fam = benchmarks.RETIRED["contested-town"]
     for case in town:
         assert case.city.n_buildings >= 150  # a 5 × 5 block grid or larger: many buildings share the outcome
         assert fam.civilians[0] <= len(case.civilians) <= fam.civilians[1]
@@ -353,3 +353,72 @@ def test_expert_vs_newbie_checkpoints_both_learners_on_the_same_cases(capsys):
     assert not sooner(None, None)
     assert main(["experiment", "contested-expert-vs-newbie", "--episodes", "0", "--json"]) == 2
     assert "must be ≥ 1" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The kinds recipe on other cities: a new generated city per case, and a map's own buildings.
+
+KINDS_CITIES = benchmarks.FAMILIES["contested-kinds-cities"]
+
+
+def test_kinds_cities_play_a_new_city_per_case_and_disjoint_cities_per_split():
+    tuning = benchmarks.make_cases(KINDS_CITIES, "tuning", 6)
+    held = benchmarks.make_cases(KINDS_CITIES, "heldout", 6)
+    names = [c.city.name for c in tuning]
+    assert len(set(names)) == 6 and not set(names) & {c.city.name for c in held}
+    assert [c.city.name for c in benchmarks.make_cases(KINDS_CITIES, "tuning", 6)] == names
+    for c in tuning:
+        assert set(np.unique(c.city.floors)) == {1, 2} and (c.city.code == 0).all()
+        fires = [b for v in c.ignite_at.values() for b in v]
+        assert len(fires) == 2 and c.city.floors[c.ignite_at[0][0]] == 2 and c.random_lambda == 0.0
+
+
+def test_kinds_cities_draw_the_civilians_kind_at_its_share_and_the_feature_tells_it():
+    from agent.decision.features import HIGH
+
+    cases = benchmarks.make_cases(KINDS_CITIES, "tuning", 30)
+    civilians = sum(c.situation == "civilians" for c in cases)
+    assert 15 < civilians < 28  # share 2/3, not ½
+    for c in cases[:8]:
+        f = _first_features(c)
+        assert (f.distance_from_civilian == HIGH) == (c.situation == "centre")
+
+
+def test_a_kinds_layout_on_a_map_raises_a_copy_and_leaves_the_shared_map_alone(maps_dir):
+    layout = benchmarks.KindsLayout(base="test", big_fire_buildings=(2, 2))
+    kc = benchmarks.kinds_city(layout, maps_dir)
+    original = benchmarks._map_city(maps_dir / "test")
+    assert (original.floors == 1).all() and (kc.city.floors == 2).sum() > 4
+    assert kc.city.n_buildings == original.n_buildings
+    with pytest.raises(ValueError, match="maps_dir"):
+        benchmarks.kinds_city(dataclasses.replace(layout, city_seed=2))
+
+
+def test_retired_families_leave_the_default_benchmark_but_stay_playable_by_name():
+    assert not (set(benchmarks.RETIRED) | set(benchmarks.TRIALS)) & set(benchmarks.FAMILIES)
+    assert {"contested-kinds", "contested-kinds-cities"} <= set(benchmarks.FAMILIES)
+    assert benchmarks.family("contested-city") is benchmarks.RETIRED["contested-city"]
+    with pytest.raises(ValueError, match="contested-town"):
+        benchmarks.family("contested-nowhere")  # the error names the retired ones as well
+
+
+def test_the_sakae_trial_starts_the_civilians_kind_by_the_big_fire_with_two_small_fires(maps_dir):
+    fam = benchmarks.TRIALS["contested-kinds-sakae"]
+    cases = benchmarks.make_cases(fam, "tuning", 8, maps_dir=maps_dir)
+    civ = [c for c in cases if c.situation == "civilians"]
+    assert civ and len(civ) < len(cases)
+    for c in civ:
+        xy, roads = c.city.building_xy, c.city.road_xy
+        big, smalls = c.ignite_at[0][0], [b for v in c.ignite_at.values() for b in v][1:]
+        assert len(smalls) == 2 and all(c.city.floors[b] == 1 for b in smalls)
+        start = roads[list(c.brigade_roads)].mean(axis=0)
+        d_big = np.linalg.norm(xy[big] - start)
+        assert d_big < 0.06 * np.hypot(*(xy.max(0) - xy.min(0)))  # next to the big fire, not at the centre
+        assert len(set(smalls)) == 2 and not set(smalls) & set(c.civilians)
+
+
+def test_expert_vs_newbie_names_a_bad_step_size_or_exploration_in_one_line(capsys):
+    for bad in (["--alpha", "0"], ["--epsilon", "-0.1"]):
+        assert main(["experiment", "contested-expert-vs-newbie", "--family", "contested-kinds", *bad]) == 2
+        err = capsys.readouterr().err
+        assert "--alpha" in err and "Traceback" not in err
