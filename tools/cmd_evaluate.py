@@ -56,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="continue an interrupted run from its checkpoint journal (same options as that run)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument("--benchmark", metavar="NAME",
-                   help="evaluate on a benchmark instead (contested: the contested-city families); "
+                   help="evaluate on a benchmark instead (contested: the contested benchmark's families); "
                         "see `firebrigade evaluate --benchmark contested --help` for its options")
     p.add_argument("--live", action="store_true",
                    help="evaluate on a real fire-era rcrs-server kernel instead (seed Table 2); "
