@@ -188,6 +188,35 @@ def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, 
     assert "--repeats plays the kernel runs again: it needs --rcrs-home" in capsys.readouterr().err
 
 
+def test_rest_plays_no_fire_fighting_in_both_worlds(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+    """`--strategy rest` compares the fire models alone: the kernel's brigades are sent the do-nothing
+    baseline and sim_lite's never spray."""
+    from types import SimpleNamespace
+
+    from agent import client
+
+    fake, home = _fake_live(monkeypatch, tmp_path)
+    policies = []
+
+    def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
+        policies.append(policy)
+        return SimpleNamespace(connected=4, exit_code=0, reason="shutdown")
+
+    monkeypatch.setattr(client, "run_brigades_sync", brigades)
+    assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "rest", "--seeds", "2",
+                 "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3", "--run-dir", str(tmp_path),
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["player"] == "rest" and len(fake.calls) == 1
+    assert len(policies) == 1 and getattr(policies[0], "rests", False) is True
+    for row in out["checkpoints"]:
+        assert row["extinguish"]["sim_range"] == [0, 0] and row["water"]["sim_range"] == [0, 0]
+    assert [row["step"] for row in out["checkpoints"]] == [25]  # 30 steps: the first checkpoint only
+    assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "sleep", "--seeds", "1",
+                 "--kernel-results", str(tmp_path / "none.json")]) == 2
+    assert "unknown strategy 'sleep'" in capsys.readouterr().err
+
+
 def test_the_mean_difference_weighs_each_kernel_seed_by_its_repeats_mean() -> None:
     sim = [fd.Series.of([{m: 0.5 if m == "sqrt_b" else 0.0 for m in fd.METRICS}])]
 

@@ -48,7 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="fire-era", choices=KERNEL_PROFILES,
                    help="world profile both worlds play (default fire-era)")
     who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--strategy", help="fixed strategy (extinguish_easiest, ..., adf)")
+    who.add_argument("--strategy", help="fixed strategy (extinguish_easiest, ..., adf), or rest: no fire-fighting "
+                                        "in either world, which compares the fire models alone")
     who.add_argument("--qtable", type=Path, help="Q-table played greedily")
     p.add_argument("--seeds", type=int, default=20, help="sim_lite episodes, seeds 0..K-1 (default 20)")
     p.add_argument("--steps", type=int, default=300, help="steps per episode (default 300)")
@@ -96,13 +97,13 @@ def _map_dir(arg: str, rcrs_home: Path | None) -> Path:
 
 def _player(args: argparse.Namespace):
     from agent.decision.policy import QPolicy
-    from agent.decision.strategies import STRATEGY_NAMES, make_strategy
+    from agent.decision.strategies import LIVE_STRATEGY_NAMES, make_strategy
 
     if args.qtable is not None:
         table = load_qtable(args.qtable, profile=args.profile)
         return lambda seed: QPolicy(table.copy())
-    if args.strategy not in STRATEGY_NAMES:
-        raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(STRATEGY_NAMES)}")
+    if args.strategy not in LIVE_STRATEGY_NAMES:
+        raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}")
     import numpy as np
 
     return lambda seed: make_strategy(args.strategy, rng=np.random.default_rng(seed))
