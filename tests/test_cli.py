@@ -90,10 +90,14 @@ def test_a_damaged_qtable_is_one_usage_error_naming_the_file_in_every_command(ar
     ["kernel", "--map", "test", "--port", "-1"],
     ["connect", "--port", "http"],
     ["evaluate", "--no-such-option"],
+    ["connect", "--strategy", "nope"],
+    ["fidelity", "episodes", "--map", "test", "--strategy", "nope", "--kernel-results", "none.json"],
 ])
 def test_a_bad_option_is_one_line_and_exit_2(argv, capsys):
     assert cli.main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error:" in err and "Traceback" not in err
+    if "nope" in argv:  # the strategies make_strategy knows, the do-nothing baseline among them
+        assert "unknown strategy 'nope'" in err and "adf, rest" in err
     if "--port" in argv:
         assert "--port" in err and "0..65535" in err or "port number" in err

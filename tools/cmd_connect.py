@@ -36,15 +36,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _policy(args: argparse.Namespace):  # noqa: ANN202 - a strategy or a QPolicy
-    from agent.decision.strategies import LIVE_STRATEGY_NAMES, make_strategy
+    from agent.decision.strategies import make_strategy
 
     rng = np.random.default_rng(args.seed)
     if args.qtable is None:
         if args.learn:
             raise UsageError("--learn needs --qtable FILE (the table to update)")
-        if args.strategy not in LIVE_STRATEGY_NAMES:
-            raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}")
-        return make_strategy(args.strategy, rng=rng), None
+        try:
+            return make_strategy(args.strategy, rng=rng), None
+        except ValueError as exc:  # make_strategy names the strategies it knows
+            raise UsageError(str(exc)) from None
     from agent.decision.policy import QPolicy
     from agent.decision.sarsa import Sarsa
 

@@ -97,15 +97,17 @@ def _map_dir(arg: str, rcrs_home: Path | None) -> Path:
 
 def _player(args: argparse.Namespace):
     from agent.decision.policy import QPolicy
-    from agent.decision.strategies import LIVE_STRATEGY_NAMES, make_strategy
+    from agent.decision.strategies import make_strategy
 
     if args.qtable is not None:
         table = load_qtable(args.qtable, profile=args.profile)
         return lambda seed: QPolicy(table.copy())
-    if args.strategy not in LIVE_STRATEGY_NAMES:
-        raise UsageError(f"unknown strategy {args.strategy!r}; known: {', '.join(LIVE_STRATEGY_NAMES)}")
     import numpy as np
 
+    try:  # a bad name fails now, before any kernel runs (make_strategy knows the names)
+        make_strategy(args.strategy, rng=np.random.default_rng(0))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     return lambda seed: make_strategy(args.strategy, rng=np.random.default_rng(seed))
 
 
