@@ -85,6 +85,7 @@ class _FakeKernel:
 
     def __init__(self) -> None:
         self.calls: list[dict] = []
+        self.policies: list = []  # what each run's brigades were given to play (`_fake_live`)
         self.port = 40010
 
     def __call__(self, rcrs_home, map_dir, **kwargs):  # noqa: ANN001, ANN204
@@ -163,8 +164,12 @@ def _fake_live(monkeypatch, tmp_path) -> tuple[_FakeKernel, Path]:  # noqa: ANN0
 
     fake = _FakeKernel()
     monkeypatch.setattr(kernel, "launch", fake)
-    monkeypatch.setattr(client, "run_brigades_sync",
-                        lambda *a, **k: SimpleNamespace(connected=4, exit_code=0, reason="shutdown"))
+
+    def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
+        fake.policies.append(policy)
+        return SimpleNamespace(connected=4, exit_code=0, reason="shutdown")
+
+    monkeypatch.setattr(client, "run_brigades_sync", brigades)
     home = tmp_path / "rcrs"
     home.mkdir()
     return fake, home
@@ -191,24 +196,13 @@ def test_repeats_play_each_kernel_seed_again_and_report_the_spread(monkeypatch, 
 def test_rest_plays_no_fire_fighting_in_both_worlds(monkeypatch, tmp_path, capsys, maps_dir) -> None:
     """`--strategy rest` compares the fire models alone: the kernel's brigades are sent the do-nothing
     baseline and sim_lite's never spray."""
-    from types import SimpleNamespace
-
-    from agent import client
-
     fake, home = _fake_live(monkeypatch, tmp_path)
-    policies = []
-
-    def brigades(host, port, n, policy, **kwargs):  # noqa: ANN001, ANN202
-        policies.append(policy)
-        return SimpleNamespace(connected=4, exit_code=0, reason="shutdown")
-
-    monkeypatch.setattr(client, "run_brigades_sync", brigades)
     assert main(["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "rest", "--seeds", "2",
                  "--steps", "30", "--rcrs-home", str(home), "--kernel-seeds", "3", "--run-dir", str(tmp_path),
                  "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["player"] == "rest" and len(fake.calls) == 1
-    assert len(policies) == 1 and getattr(policies[0], "rests", False) is True
+    assert len(fake.policies) == 1 and getattr(fake.policies[0], "rests", False) is True
     for row in out["checkpoints"]:
         assert row["extinguish"]["sim_range"] == [0, 0] and row["water"]["sim_range"] == [0, 0]
     assert [row["step"] for row in out["checkpoints"]] == [25]  # 30 steps: the first checkpoint only
