@@ -128,6 +128,7 @@ class Brigade:
         self.strategy = strategy
         self.team: Sequence[int] = team if team is not None else [self.id]
         self.memory = tactics.Memory()
+        self.team_starts: tuple[tuple[int, int], ...] = ()  # where the team stood at our first decision
         self.stats = BrigadeStats()
         self.last_view: FireView | None = None
         self.map = tactical_map(world)  # built at connect time, not in the first step's think time
@@ -220,12 +221,16 @@ class Brigade:
         self.last_view = view
         team = list(self.team)
         me_idx = team.index(self.id) if self.id in team else 0
+        if not self.team_starts:  # mates have not moved before our first decision: the initial world's places
+            self.team_starts = tuple(sorted((b, a) for b in team if (a := w.position_of(b)) is not None))
+            log.debug("brigade %d: start areas of %d of %d brigades known", self.id, len(self.team_starts), len(team))
         situation = tactics.Situation(
             map=self.map, view=view, last_seen=w.last_seen, time=time,
             me=tactics.Me(self.id, position, w.xy_of(self.id), w.water_of(self.id)),
             memory=self.memory, board=self._board(time), chooser=team_rules.chooser(self.strategy, me_idx),
             refill_threshold=team_rules.refill_threshold(self.strategy, w.config.fire),
             refill_places=self.refill_places(), team_size=len(team), heard_late=self.heard_late,
+            team_starts=self.team_starts,
         )
         action = tactics.decide(situation)
         if isinstance(action, Extinguish) and not w.is_building(action.target):

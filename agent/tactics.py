@@ -40,7 +40,10 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    no fire at its first decision waits a step for its mates' first reports instead of walking off. With no
    fire known, all but `ROAMING_BRIGADES` hold *stations*, the lookouts that together see the most floor
    area, so a fire in a big building is seen the step it starts; the others patrol. Only where those few
-   stations see a good share of the city (the test map, not Sakae).
+   stations see a good share of the city (the test map, not Sakae). Elsewhere the search is spread by
+   *sectors*: the city split into one compact part per brigade, handed out from where the team started
+   (`TacticalMap.sectors`), a building outside the brigade's own counting `SECTOR_OUTSIDE_WEIGHT` times, so
+   a team that starts crowded in one corner still searches the whole city.
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
 """
 
@@ -113,6 +116,12 @@ ROAMING_BRIGADES = 2
 #: Stations are held only if together they see at least this share of the inflammable floor area: two see
 #: half the test map; on Sakae ten see a fifth, and holding them would leave the search to two brigades.
 STATION_MIN_SHARE = 0.4
+#: Patrol weight of a building outside the brigade's own sector, against 1 inside (rule 4). Live (Sakae,
+#: kernel seeds 1 and 5) the brigades started in the south, searched near where they stood, and five of the
+#: seven initial fires, all in the north and west, burnt out unseen.
+SECTOR_OUTSIDE_WEIGHT = 0.1
+#: Lloyd iterations of the sector partition (it settles within about 20 on the maps we ship).
+SECTOR_ITERATIONS = 50
 
 
 # ------------------------------------------------------------------------------------------- commands
@@ -271,6 +280,7 @@ class TacticalMap:
         self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
         self._vantage: dict[int, np.ndarray] = {}
         self._stations: dict[int, tuple[list[int], float]] = {}
+        self._sectors: dict[tuple[tuple[int, int], ...], dict[int, np.ndarray]] = {}
         self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
@@ -330,6 +340,35 @@ class TacticalMap:
             hit = (chosen, 1.0 - float(unseen.sum()) / total if total > 0 else 0.0)
             self._stations[k] = hit
         return hit
+
+    def sectors(self, starts: tuple[tuple[int, int], ...]) -> dict[int, np.ndarray]:
+        """Per brigade id, its patrol sector (a mask over buildings) for a team that started at `starts`,
+        (brigade id, area id) pairs; empty for fewer than two brigades.
+
+        The inflammable buildings are split into one compact group per brigade (k-means on their positions,
+        seeded spread out over the city, not at the brigades: a team that starts in one corner still splits the
+        whole city), and the groups are handed out so that the brigades' walks to them are short in total
+        (nearest pairs first, then pairwise swaps). It depends on the map and `starts` alone, so every brigade
+        of a radio team computes the same partition."""
+        hit = self._sectors.get(starts)
+        if hit is not None:
+            return hit
+        # By start area, not id: the partition follows where the brigades stand, whatever their ids (sim_lite
+        # numbers its brigades differently from the kernel).
+        known = sorted((a, b, k) for b, a in starts if (k := self.area_index(a)) is not None)
+        idx = np.flatnonzero(self.static.inflammable)
+        out: dict[int, np.ndarray] = {}
+        if len(known) >= 2 and idx.size >= len(known):
+            pts = self.static.building_xy[idx].astype(np.float64)
+            centre, label = _k_means(pts, len(known))
+            start_xy = self.graph.xy[[k for _, _, k in known]].astype(np.float64)
+            walk = np.hypot(start_xy[:, None, 0] - centre[None, :, 0], start_xy[:, None, 1] - centre[None, :, 1])
+            for (_, brigade, _), group in zip(known, _short_walks(walk), strict=True):
+                mask = np.zeros(self.static.n_buildings, dtype=bool)
+                mask[idx[label == group]] = True
+                out[int(brigade)] = mask
+        self._sectors[starts] = out
+        return out
 
     def reach(self, start: int, limit: float) -> tuple[dict[int, float], dict[int, int]]:
         """Areas within path length `limit` of area index `start`: (distance, previous area) by index (cached
@@ -516,6 +555,50 @@ class TacticalMap:
         return int(min(max(1, math.ceil(water / per_brigade)), max(1, team)))
 
 
+def _k_means(pts: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """`n` centres of `pts` (Lloyd's iterations from farthest-point seeds, deterministic) and each point's."""
+    d2 = ((pts - pts.mean(axis=0)) ** 2).sum(axis=1)
+    seeds = [int(np.argmin(d2))]
+    d2 = ((pts - pts[seeds[0]]) ** 2).sum(axis=1)
+    for _ in range(n - 1):  # the farthest point next: seeds over the whole city
+        seeds.append(int(np.argmax(d2)))
+        d2 = np.minimum(d2, ((pts - pts[seeds[-1]]) ** 2).sum(axis=1))
+    centre = pts[seeds]
+    label = np.zeros(len(pts), dtype=np.int64)
+    for _ in range(SECTOR_ITERATIONS):
+        label = ((pts[:, None, :] - centre[None, :, :]) ** 2).sum(axis=2).argmin(axis=1)
+        moved = centre.copy()
+        for j in range(n):
+            if (label == j).any():
+                moved[j] = pts[label == j].mean(axis=0)
+        if np.array_equal(moved, centre):
+            break
+        centre = moved
+    return centre, label
+
+
+def _short_walks(walk: np.ndarray) -> list[int]:
+    """One group per walker, `walk[i, j]` the walk of walker i to group j: the shortest pairs first, then
+    pairwise swaps while a swap shortens the two walks (by more than a millimetre)."""
+    n = walk.shape[0]
+    owner, taken = [-1] * n, set()
+    for flat in np.argsort(walk, axis=None, kind="stable").tolist():
+        i, j = divmod(flat, n)
+        if owner[i] < 0 and j not in taken:
+            owner[i] = j
+            taken.add(j)
+    swapped = True
+    while swapped:
+        swapped = False
+        for i in range(n):
+            for k in range(i + 1, n):
+                a, b = owner[i], owner[k]
+                if walk[i, b] + walk[k, a] < walk[i, a] + walk[k, b] - 1.0:
+                    owner[i], owner[k] = b, a
+                    swapped = True
+    return owner
+
+
 # ------------------------------------------------------------------------------------------- deciding
 
 
@@ -536,6 +619,9 @@ class Situation:
     team_size: int = 1
     #: Mates' sightings and statuses reach us a step late (a radio team); False when they share one board.
     heard_late: bool = False
+    #: (brigade id, area id) where each brigade of the team stood at its first decision, sorted by id: the
+    #: patrol sectors (`TacticalMap.sectors`). Empty: no sectors.
+    team_starts: tuple[tuple[int, int], ...] = ()
 
     @property
     def config(self) -> FireConfig:
@@ -807,12 +893,12 @@ def _patrol(s: Situation, here: int) -> Command:
         return watch
     goal = tm.area_index(mem.goal)
     if goal is not None and goal != here:
-        keep = _stale_weights(s, yield_to=lambda mate: mate < s.me.id)
+        keep = _patrol_weights(s, yield_to=lambda mate: mate < s.me.id)
         if np.count_nonzero(keep[tm.sight.sees(goal)]):  # weights are never negative: a sum > 0
             path = _follow(s, here, goal)
             if path is not None and len(path) > 1:
                 return _post(s, "patrol", None, Move(tuple(path), reason=f"patrol {mem.goal}"), goal)
-    weight = _stale_weights(s)
+    weight = _patrol_weights(s)
     mem.goal = None
     value = np.bincount(tm.lookout_row, weights=weight[tm.lookout_building], minlength=tm.lookouts.size)
     station = not np.count_nonzero(value)  # the weights are never negative
@@ -866,12 +952,9 @@ def _station(s: Situation, here: int) -> Command | None:
     """With no fire known, the brigade of id rank r (among itself and the mates it hears) holds the team's
     station r while r < team size − `ROAMING_BRIGADES`; None for the others, when a fire is known, or when
     the stations see too little of the city (`STATION_MIN_SHARE`)."""
-    holders = s.team_size - ROAMING_BRIGADES
-    if holders <= 0 or on_fire(s.view.fieryness).any():
+    if not _stations_used(s) or on_fire(s.view.fieryness).any():
         return None
-    stations, share = s.map.stations(holders)
-    if share < STATION_MIN_SHARE:
-        return None
+    stations, _ = s.map.stations(s.team_size - ROAMING_BRIGADES)
     team = sorted({s.me.id, *(mate for mate, _ in s.board.mates(s.me.id, s.time))})
     rank = team.index(s.me.id)
     if rank >= len(stations):
@@ -884,6 +967,13 @@ def _station(s: Situation, here: int) -> Command | None:
         return None
     s.memory.goal = int(s.map.graph.ids[goal])
     return _post(s, "patrol", None, Move(tuple(path), reason=f"station {s.memory.goal}"), goal)
+
+
+def _stations_used(s: Situation) -> bool:
+    """Does this team hold stations on this map (`STATION_MIN_SHARE`)? Where it does not, the search is
+    spread by sectors instead."""
+    holders = s.team_size - ROAMING_BRIGADES
+    return holders > 0 and s.map.stations(holders)[1] >= STATION_MIN_SHARE
 
 
 def _follow(s: Situation, here: int, goal: int) -> list[int] | None:
@@ -950,6 +1040,17 @@ def _stale_weights(s: Situation, yield_to: Callable[[int], bool] | None = None) 
     weight[tm.not_inflammable | (fier == BURNT_OUT)] = 0.0
     tm.stale_base = (key, weight.copy())
     _mask_mates_view(s, weight, yield_to)
+    return weight
+
+
+def _patrol_weights(s: Situation, yield_to: Callable[[int], bool] | None = None) -> np.ndarray:
+    """`_stale_weights`, with buildings outside the brigade's sector counted `SECTOR_OUTSIDE_WEIGHT` times
+    (where the team holds no stations and knows where it started)."""
+    weight = _stale_weights(s, yield_to)
+    if s.team_starts and not _stations_used(s):
+        sector = s.map.sectors(s.team_starts).get(s.me.id)
+        if sector is not None:
+            weight[~sector] *= SECTOR_OUTSIDE_WEIGHT
     return weight
 
 

@@ -85,6 +85,7 @@ class SharedTeam:
         self.choosers = [team_rules.chooser(strategy, k) for k in range(len(self.ids))]
         self.threshold = team_rules.refill_threshold(strategy, config)
         self.last: list[tactics.Command | None] = [None] * len(self.ids)
+        self.starts: tuple[tuple[int, int], ...] = ()  # where the brigades stood at their first decision
         static = tmap.static
         self._refuge_ids = static.refuge_ids.tolist()
         self._refuge_idx = np.array([static.index_of[int(r)] for r in self._refuge_ids], dtype=np.int64)
@@ -112,6 +113,8 @@ class SharedTeam:
         """Brigade k's command on `view` and `board` (its team's, or its own in a radio team)."""
         bid, mem = self.ids[k], self.memories[k]
         xy = (float(view.brigade_xy[k, 0]), float(view.brigade_xy[k, 1]))
+        if not self.starts:
+            self.starts = tuple(sorted(zip(self.ids, (int(a) for a in areas), strict=True)))
 
         def decide() -> tactics.Command:
             return tactics.decide(tactics.Situation(
@@ -119,7 +122,7 @@ class SharedTeam:
                 me=tactics.Me(bid, int(areas[k]), xy, int(view.brigade_water[k])),
                 memory=mem, board=board, chooser=self.choosers[k], refill_threshold=self.threshold,
                 refill_places=team_rules.refill_places(refuges, self._hydrants, areas[:k]), team_size=len(self.ids),
-                heard_late=heard_late,
+                heard_late=heard_late, team_starts=self.starts,
             ))
 
         return team_rules.play(self.strategy, mem, view.time + 1, xy, decide)

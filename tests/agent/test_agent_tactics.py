@@ -528,7 +528,8 @@ def test_with_no_fire_known_all_but_two_brigades_hold_the_stations_that_see_most
     seen = sees[[tm.lookout_pos[a] for a in stations]].any(axis=0)
     assert share == pytest.approx(area[seen].sum() / area.sum()) and share >= tactics.STATION_MIN_SHARE
 
-    def play(rank: int, fieryness: np.ndarray | None = None, me_area: int = 968) -> tactics.Command:
+    def play(rank: int, fieryness: np.ndarray | None = None, me_area: int = 968,
+             starts: tuple[tuple[int, int], ...] = ()) -> tactics.Command:
         board = tactics.TeamBoard()
         for k in range(3):  # three mates, heard just now; we are the (rank + 1)-th lowest id
             mate = worlds.BRIGADE + (k - rank if k < rank else k + 1)
@@ -536,13 +537,16 @@ def test_with_no_fire_known_all_but_two_brigades_hold_the_stations_that_see_most
         view = s.view if fieryness is None else replace(s.view, fieryness=fieryness)
         xy = tuple(float(c) for c in tm.graph.xy[tm.graph.index[me_area]])
         return tactics.decide(replace(s, view=view, board=board, team_size=4, memory=tactics.Memory(),
-                                      me=replace(s.me, area=me_area, xy=xy)))
+                                      me=replace(s.me, area=me_area, xy=xy), team_starts=starts))
 
     for rank, station in enumerate(stations):
         a = play(rank)
         assert isinstance(a, Move) and a.reason == f"station {int(tm.graph.ids[station])}", a
         assert play(rank, me_area=int(tm.graph.ids[station])) == Rest("hold a station")
     assert all(play(rank).reason.startswith("patrol") for rank in (2, 3))  # the roamers
+    # Where stations spread the search, sectors do not: the roamers patrol as they would without them.
+    starts = tuple((worlds.BRIGADE + k, a) for k, a in enumerate((968, 255, 960, 275)))
+    assert tm.sectors(starts) and all(play(rank, starts=starts) == play(rank) for rank in (2, 3))
     burning = np.zeros_like(s.view.fieryness)
     burning[st.index_of[959]] = 1
     held = play(0, burning)

@@ -1,5 +1,6 @@
 """A team of twelve on Sakae (the recorded team in protocol/data/traces/sakae-team): shortest paths without a
-whole tree per query, the civilian index, the do-nothing baseline, and the team-step replay of the bench."""
+whole tree per query, the patrol sectors, the civilian index, the do-nothing baseline, and the team-step replay
+of the bench."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import fb_worlds as worlds
 import numpy as np
 import pytest
 
-from agent.brigade import Brigade, Rest
+from agent import tactics
+from agent.brigade import Brigade, Move, Rest
 from agent.decision.strategies import make_strategy
 from agent.world import WorldModel
 from protocol.entities import ChangeSet, EntityChange, Property
@@ -23,11 +25,15 @@ from tools.agent_bench import team_traces, time_team_steps
 TEAM = datapaths.team_trace_dir()
 
 
-@pytest.fixture(scope="module")
-def sakae() -> WorldModel:
+def _sakae_world() -> WorldModel:
     first = team_traces(TEAM)[0]
     ok = next(m for m in (decode_message(f.payload) for f in read_trace(first).frames) if isinstance(m, KAConnectOK))
     return WorldModel.from_connect_ok(ok)
+
+
+@pytest.fixture(scope="module")
+def sakae() -> WorldModel:
+    return _sakae_world()
 
 
 def _length(world: WorldModel, path: list[int]) -> float:
@@ -72,6 +78,61 @@ def test_one_off_nearest_search_stops_at_the_nearest_target(sakae):
         target, dist, path = found
         assert target in targets and path[0] == s and path[-1] == target
         assert dist == pytest.approx(best, rel=1e-9) and _length(sakae, path) == pytest.approx(dist, rel=1e-9)
+
+
+def _team(world: WorldModel) -> tuple[list[int], tuple[tuple[int, int], ...]]:
+    """The world's fire brigades, and the areas they start in (the initial world every brigade is given)."""
+    team = sorted(i for i, e in world.entities.items() if e.urn == E.FIRE_BRIGADE)
+    return team, tuple((b, world.position_of(b)) for b in team)
+
+
+def test_sectors_split_the_whole_city_and_send_brigades_where_none_started(sakae):
+    """Live (Sakae, kernel seeds 1 and 5) the team started in the south, searched near where it stood, and
+    five of the seven initial fires, in the north and west, burnt out unseen. The sectors split every
+    inflammable building among the brigades, half the city's north to more brigades than started there."""
+    team, starts = _team(sakae)
+    tm = Brigade(team[0], sakae, make_strategy("extinguish_nearest_to_me"), team=team).map
+    sectors = tm.sectors(starts)
+    assert sorted(sectors) == team
+    masks = np.array([sectors[b] for b in team])
+    assert (masks.sum(axis=0) == tm.static.inflammable).all()  # each inflammable building in one sector
+    assert masks.sum(axis=1).min() > 0
+    y = tm.static.building_xy[:, 1].astype(float)
+    middle = float(np.median(y[tm.static.inflammable]))
+    start_xy = np.array([tm.graph.xy[tm.graph.index[a]] for _, a in starts], dtype=float)
+    owns_north = sum(int((y[m] > middle).sum() > (y[m] <= middle).sum()) for m in masks)
+    assert (start_xy[:, 1] > middle).sum() <= 3 and owns_north >= 5
+    # Handed out for short walks: swapping two brigades' sectors never shortens their two walks.
+    centre = np.array([tm.static.building_xy[m].mean(axis=0) for m in masks], dtype=float)
+    walk = np.hypot(*(start_xy[:, None, :] - centre[None, :, :]).transpose(2, 0, 1))
+    n = len(team)
+    assert all(walk[i, i] + walk[k, k] <= walk[i, k] + walk[k, i] + 1.0 for i in range(n) for k in range(i + 1, n))
+    # Every brigade of a radio team computes the same partition from its own copy of the initial world.
+    other = _sakae_world()
+    again = Brigade(team[1], other, make_strategy("extinguish_nearest_to_me"), team=team).map.sectors(_team(other)[1])
+    assert all((again[b] == sectors[b]).all() for b in team)
+
+
+def test_the_first_patrol_of_every_brigade_heads_into_its_own_sector(monkeypatch):
+    """With nothing seen yet, most brigades' first patrol goals look into their own sectors; without sectors
+    half of them or more would look around the start, where the team stands crowded."""
+
+    def into_own_sector() -> int:
+        """How many brigades' first patrol goals see some building of their own sector."""
+        world = _sakae_world()
+        team, _ = _team(world)
+        brigades = [Brigade(b, world, make_strategy("extinguish_nearest_to_me"), team=team) for b in team]
+        count = 0
+        for b in brigades:
+            a = b.decide(world.config.ignore_until)
+            assert isinstance(a, Move) and a.reason.startswith("patrol"), a
+            sector = b.map.sectors(b.team_starts)[b.id]
+            count += int(sector[b.map.sight.sees(b.map.area_index(b.memory.goal))].any())
+        return count
+
+    assert into_own_sector() >= 9  # three in four: a lookout at hand outside may still be worth more
+    monkeypatch.setattr(tactics, "SECTOR_OUTSIDE_WEIGHT", 1.0)
+    assert into_own_sector() <= 6
 
 
 def test_the_civilian_index_follows_merges_and_deletes():
