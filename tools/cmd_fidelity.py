@@ -65,7 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--netns", action="store_true", help="run kernels in a loopback-only network namespace")
     p.add_argument("--team", choices=TEAM_MODES, default="shared",
                    help="the team in both worlds: 'shared' (default) plays one belief and one blackboard for all "
-                        "brigades; 'radio' gives each brigade its own and the radio (sim_lite's radio loses nothing)")
+                        "brigades; 'radio' gives each brigade its own and the radio (sim_lite's loses reports to the noise of the "
+                        "map's comms.cfg, as the kernel's channel does)")
     p.add_argument("--perception", choices=("los", "omniscient"), default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
     built = p.add_mutually_exclusive_group()
