@@ -63,7 +63,7 @@ from agent.radio import team_channel
 from agent.tactics import Command
 from agent.team import TEAM_MODES
 from sim_lite.brigades import MOVE_MM_PER_STEP, SECONDS_PER_STEP, Brigades
-from sim_lite.city import HYDRANT, REFUGE, City, Scenario
+from sim_lite.city import GAS_STATION, HYDRANT, REFUGE, City, Scenario
 from sim_lite.civilians import CIVILIAN_MM_PER_STEP, Civilians, CivilianWalk, MiscParams, draw_brokenness
 from sim_lite.ignition import Ignition, IgnitionParams, ignitable
 from sim_lite.perception import (
@@ -222,6 +222,7 @@ class FireEnv:
         self._hydrant_nodes = np.flatnonzero(city.road_urn == HYDRANT) + city.n_buildings
         self._scorer = Scorer(self.static.total_area, city.importance)
         scen = city.scenario if scenario is None else scenario
+        _check_places(city, scen)
         self.scenario = scen
         self._start_fires = [city.building_index(b) for b in (*scen.fires, *extra_fires)]
         starts = [self.graph.node(a) for a in scen.fire_brigades]
@@ -502,6 +503,23 @@ class EpisodeResult:
         if not self.history:
             d.pop("history")
         return d
+
+
+def _check_places(city: City, scen: Scenario) -> None:
+    """The env plays the scenario's fires, civilians and brigade starts, but the refuges, hydrants and gas
+    stations the city was typed with when it was loaded: a scenario naming others would be ignored without a
+    word, and its brigades would refill where its author did not put water."""
+    have = {
+        "refuges": city.building_ids[city.building_urn == REFUGE],
+        "hydrants": city.road_ids[city.road_urn == HYDRANT],
+        "gas stations": city.building_ids[city.building_urn == GAS_STATION],
+    }
+    for what, named in (("refuges", scen.refuges), ("hydrants", scen.hydrants), ("gas stations", scen.gas_stations)):
+        missing = sorted(set(int(i) for i in named) - set(have[what].tolist()))
+        if missing:
+            shown = ", ".join(str(i) for i in missing[:5]) + (", ..." if len(missing) > 5 else "")
+            raise ValueError(f"the scenario names {what} the city does not have ({shown}): load the map with this "
+                             f"scenario (sim_lite.gml.load_map(map_dir, scenario_path)) so they are built")
 
 
 def run_episode(

@@ -248,3 +248,15 @@ def test_optional_earthquake_hurts_and_buries_at_step_2(test_map) -> None:
     off.step([])
     off.step([])
     assert (off.civilians.d == 0).all()  # default: no earthquake
+
+
+def test_a_scenario_whose_refuges_the_city_lacks_is_refused(test_map) -> None:
+    """`scenario=` brings fires, civilians and brigade starts; refuges, hydrants and gas stations are built when
+    the map is loaded with its scenario. One naming others would be played without them, so it is refused."""
+    scen = test_map.scenario
+    assert 960 not in scen.refuges and 960 in test_map.building_ids.tolist()  # the fire-era scenario's refuge
+    FireEnv(test_map, scenario=dataclasses.replace(scen, fires=(953,)))  # the city's own places: accepted
+    with pytest.raises(ValueError, match=r"refuges the city does not have \(960\).*load_map"):
+        FireEnv(test_map, scenario=dataclasses.replace(scen, refuges=(*scen.refuges, 960)))
+    with pytest.raises(ValueError, match=r"hydrants the city does not have"):
+        FireEnv(dataclasses.replace(test_map, scenario=dataclasses.replace(scen, hydrants=(int(test_map.road_ids[0]),))))

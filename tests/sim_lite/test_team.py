@@ -158,15 +158,24 @@ def fire_era_scenario():
     return read_scenario(shipped_path("test"))
 
 
+@pytest.fixture(scope="module")
+def fire_era_map(maps_dir):
+    """The test map built with that scenario: its refuges (255, 960) are not the map's own (298, 255)."""
+    from sim_lite.gml import load_map
+    from tools.kernel.scenarios import shipped_path
+
+    return load_map(maps_dir / "test", Path(str(shipped_path("test"))))
+
+
 def fire_era_env(city, map_config, scenario, team: str, lam: float = 0.0, steps: int = 30) -> FireEnv:
     return FireEnv(city, profile="fire-era", ignition=IgnitionParams(random_lambda=lam),
                    perception_config=map_config.perception, scenario=scenario, team=team, steps=steps)
 
 
-def test_a_radio_brigade_hears_what_its_mates_saw_one_step_late(test_map, map_config, fire_era_scenario) -> None:
+def test_a_radio_brigade_hears_what_its_mates_saw_one_step_late(fire_era_map, map_config, fire_era_scenario) -> None:
     """Each brigade's belief holds its own sightings of this step, and its mates' of the step before, never
     newer ones; a heard sighting never overwrites a newer one of its own."""
-    env = fire_era_env(test_map, map_config, fire_era_scenario, "radio")
+    env = fire_era_env(fire_era_map, map_config, fire_era_scenario, "radio")
     view, _ = env.reset(seed=1)
     team = env.team(make_strategy("extinguish_nearest_to_me"))
     said_before: list[np.ndarray] | None = None
@@ -197,8 +206,8 @@ def test_a_radio_brigade_hears_what_its_mates_saw_one_step_late(test_map, map_co
     assert checked > 0
 
 
-def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(test_map, map_config, fire_era_scenario) -> None:
-    env = fire_era_env(test_map, map_config, fire_era_scenario, "radio")
+def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(fire_era_map, map_config, fire_era_scenario) -> None:
+    env = fire_era_env(fire_era_map, map_config, fire_era_scenario, "radio")
     view, _ = env.reset(seed=1)
     team = env.team(make_strategy("extinguish_nearest_to_me"))
     for _ in range(8):
@@ -216,14 +225,14 @@ def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(test_map, m
 
 
 def test_on_the_test_scenario_the_radio_team_starts_blind_waits_a_step_then_goes_to_the_fires(
-        test_map, map_config, fire_era_scenario) -> None:
+        fire_era_map, map_config, fire_era_scenario) -> None:
     """The fault it models (live, kernel seeds 1 and 3): at the first step that counts, the brigades that
     saw neither initial fire know no fire in a radio team, while a shared team knows both at once. They wait
     for their mates' reports (`tactics`, rule 4) and, a step later, go for the fire they heard of."""
     assert set(fire_era_scenario.fires) == {254, 905}
     reasons: dict[str, list[list[str]]] = {}
     for kind in ("radio", "shared"):
-        env = fire_era_env(test_map, map_config, fire_era_scenario, kind, steps=10)
+        env = fire_era_env(fire_era_map, map_config, fire_era_scenario, kind, steps=10)
         view, _ = env.reset(seed=1)
         team = env.team(make_strategy("extinguish_nearest_to_me"))
         reasons[kind] = []
@@ -240,9 +249,9 @@ def test_on_the_test_scenario_the_radio_team_starts_blind_waits_a_step_then_goes
 
 
 def test_a_radio_episode_is_reproducible_and_plays_differently_from_a_shared_one(
-        test_map, map_config, fire_era_scenario) -> None:
+        fire_era_map, map_config, fire_era_scenario) -> None:
     def play(kind: str) -> tuple:
-        env = fire_era_env(test_map, map_config, fire_era_scenario, kind, lam=0.05, steps=80)
+        env = fire_era_env(fire_era_map, map_config, fire_era_scenario, kind, lam=0.05, steps=80)
         res = run_episode(env, make_strategy("extinguish_nearest_to_me"), seed=3, history=True)
         return res.history, res.water_used
 
@@ -258,13 +267,13 @@ def test_a_radio_team_needs_line_of_sight_and_a_known_team(test_map) -> None:
         FireEnv(test_map, team="walkie")
 
 
-def test_the_radio_channels_noise_loses_reports_for_all_mates_or_for_one(test_map, map_config, fire_era_scenario):
+def test_the_radio_channels_noise_loses_reports_for_all_mates_or_for_one(fire_era_map, map_config, fire_era_scenario):
     """Input failure loses a report for every mate, output dropout for one; the noise is drawn from the
     episode's seed, so a noisy episode is reproducible."""
     from sim_lite.team import RadioNoise
 
     def play(noise: RadioNoise) -> tuple:
-        env = FireEnv(test_map, profile="fire-era", ignition=IgnitionParams(), perception_config=map_config.perception,
+        env = FireEnv(fire_era_map, profile="fire-era", ignition=IgnitionParams(), perception_config=map_config.perception,
                       scenario=fire_era_scenario, team="radio", radio_noise=noise, steps=12)
         view, _ = env.reset(seed=2)
         team = env.team(make_strategy("extinguish_nearest_to_me"))
