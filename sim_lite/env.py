@@ -177,7 +177,8 @@ class FireEnv:
         (default: seeded with 0, so every run is reproducible). `perception`: "los" or "omniscient" (module
         docstring); `perception_config`: the map's `perception.los.*` (default: the shipped maps' values).
         `scenario`: fires, civilians and brigade starts to use instead of `city.scenario` (the city itself is
-        never changed, so several envs can share it). `team`: "shared" (one belief and one board, as `connect
+        never changed, so several envs can share it; refuges, hydrants and gas stations stay the city's, and a
+        scenario naming others is refused). `team`: "shared" (one belief and one board, as `connect
         --team shared`) or "radio" (one of each per brigade, mates heard a step late, as `connect --team
         radio`; `sim_lite.team.RadioTeam`); radio needs line-of-sight perception. `radio_noise`: the radio
         team's channel noise (`MapConfig.radio_noise`; default none)."""
