@@ -128,7 +128,7 @@ class Brigade:
         self.strategy = strategy
         self.team: Sequence[int] = team if team is not None else [self.id]
         self.memory = tactics.Memory()
-        self.team_starts: tuple[tuple[int, int], ...] = ()  # where the team stood at our first decision
+        self.team_starts: tuple[tuple[int, int], ...] | None = None  # where the team stood at our first decision
         self.stats = BrigadeStats()
         self.last_view: FireView | None = None
         self.map = tactical_map(world)  # built at connect time, not in the first step's think time
@@ -221,7 +221,7 @@ class Brigade:
         self.last_view = view
         team = list(self.team)
         me_idx = team.index(self.id) if self.id in team else 0
-        if not self.team_starts:  # mates have not moved before our first decision: the initial world's places
+        if self.team_starts is None:  # mates have not moved before our first decision: the initial world's places
             self.team_starts = tuple(sorted((b, a) for b in team if (a := w.position_of(b)) is not None))
             log.debug("brigade %d: start areas of %d of %d brigades known", self.id, len(self.team_starts), len(team))
         situation = tactics.Situation(

@@ -292,8 +292,7 @@ class _Team:
                 self.world = world
             self.team.append(int(ok.agent_id))
             # It knows its mates only as the fire brigades of its own connect-time world.
-            mates = sorted(i for i, e in world.entities.items() if e.urn == EntityURN.FIRE_BRIGADE)
-            return world, mates
+            return world, world.fire_brigade_ids()
         if self.world is None:
             self.world = WorldModel.from_connect_ok(ok)
         else:

@@ -225,8 +225,7 @@ class Radio:
         channel = team_channel(world.config.raw)
         if channel is None:
             return None
-        team = sum(1 for e in world.entities.values() if e.urn == _FIRE_BRIGADE)
-        return Radio(agent_id, world, channel, team)
+        return Radio(agent_id, world, channel, len(world.fire_brigade_ids()))
 
     # ----- hearing
 

@@ -662,6 +662,10 @@ class WorldModel:
     def civilian_ids(self) -> list[int]:
         return sorted(self._civilians)
 
+    def fire_brigade_ids(self) -> list[int]:
+        """The fire brigades this world knows, by id: a radio brigade's team is those of its connect-time world."""
+        return sorted(i for i, e in self.entities.items() if e.urn == EntityURN.FIRE_BRIGADE)
+
     def civilians(self) -> list[HumanInfo]:
         return [h for h in (self.human(i) for i in self.civilian_ids()) if h is not None]
 

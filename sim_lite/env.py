@@ -510,9 +510,10 @@ def _check_places(city: City, scen: Scenario) -> None:
     """The env plays the scenario's fires, civilians and brigade starts, but the refuges, hydrants and gas
     stations the city was typed with when it was loaded: a scenario naming others would be ignored without a
     word, and its brigades would refill where its author did not put water."""
+    static = city.map_static()  # cached on the city
     have = {
-        "refuges": city.building_ids[city.building_urn == REFUGE],
-        "hydrants": city.road_ids[city.road_urn == HYDRANT],
+        "refuges": static.refuge_ids,
+        "hydrants": static.hydrant_ids,
         "gas stations": city.building_ids[city.building_urn == GAS_STATION],
     }
     for what, named in (("refuges", scen.refuges), ("hydrants", scen.hydrants), ("gas stations", scen.gas_stations)):

@@ -15,25 +15,17 @@ from agent.brigade import Brigade, Move, Rest
 from agent.decision.strategies import make_strategy
 from agent.world import WorldModel
 from protocol.entities import ChangeSet, EntityChange, Property
-from protocol.messages import KAConnectOK, decode_message
-from protocol.trace import read_trace
 from protocol.urn import EntityURN as E
 from protocol.urn import PropertyURN as P
 from tools import datapaths
-from tools.agent_bench import team_traces, time_team_steps
+from tools.agent_bench import time_team_steps
 
 TEAM = datapaths.team_trace_dir()
 
 
-def _sakae_world() -> WorldModel:
-    first = team_traces(TEAM)[0]
-    ok = next(m for m in (decode_message(f.payload) for f in read_trace(first).frames) if isinstance(m, KAConnectOK))
-    return WorldModel.from_connect_ok(ok)
-
-
 @pytest.fixture(scope="module")
-def sakae() -> WorldModel:
-    return _sakae_world()
+def sakae(sakae_team_ok) -> WorldModel:
+    return WorldModel.from_connect_ok(sakae_team_ok)
 
 
 def _length(world: WorldModel, path: list[int]) -> float:
@@ -82,11 +74,11 @@ def test_one_off_nearest_search_stops_at_the_nearest_target(sakae):
 
 def _team(world: WorldModel) -> tuple[list[int], tuple[tuple[int, int], ...]]:
     """The world's fire brigades, and the areas they start in (the initial world every brigade is given)."""
-    team = sorted(i for i, e in world.entities.items() if e.urn == E.FIRE_BRIGADE)
+    team = world.fire_brigade_ids()
     return team, tuple((b, world.position_of(b)) for b in team)
 
 
-def test_sectors_split_the_whole_city_and_send_brigades_where_none_started(sakae):
+def test_sectors_split_the_whole_city_and_send_brigades_where_none_started(sakae, sakae_team_ok):
     """Live (Sakae, kernel seeds 1 and 5) the team started in the south, searched near where it stood, and
     five of the seven initial fires, in the north and west, burnt out unseen. The sectors split every
     inflammable building among the brigades, half the city's north to more brigades than started there."""
@@ -108,18 +100,18 @@ def test_sectors_split_the_whole_city_and_send_brigades_where_none_started(sakae
     n = len(team)
     assert all(walk[i, i] + walk[k, k] <= walk[i, k] + walk[k, i] + 1.0 for i in range(n) for k in range(i + 1, n))
     # Every brigade of a radio team computes the same partition from its own copy of the initial world.
-    other = _sakae_world()
+    other = WorldModel.from_connect_ok(sakae_team_ok)
     again = Brigade(team[1], other, make_strategy("extinguish_nearest_to_me"), team=team).map.sectors(_team(other)[1])
     assert all((again[b] == sectors[b]).all() for b in team)
 
 
-def test_the_first_patrol_of_every_brigade_heads_into_its_own_sector(monkeypatch):
+def test_the_first_patrol_of_every_brigade_heads_into_its_own_sector(monkeypatch, sakae_team_ok):
     """With nothing seen yet, most brigades' first patrol goals look into their own sectors; without sectors
     half of them or more would look around the start, where the team stands crowded."""
 
     def into_own_sector() -> int:
         """How many brigades' first patrol goals see some building of their own sector."""
-        world = _sakae_world()
+        world = WorldModel.from_connect_ok(sakae_team_ok)
         team, _ = _team(world)
         brigades = [Brigade(b, world, make_strategy("extinguish_nearest_to_me"), team=team) for b in team]
         count = 0

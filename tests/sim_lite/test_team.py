@@ -294,18 +294,13 @@ def test_the_radio_channels_noise_loses_reports_for_all_mates_or_for_one(fire_er
     assert play(RadioNoise(failure=0.1, dropout=0.05)) == noisy
 
 
-def test_both_worlds_split_sakae_into_the_same_patrol_sectors(maps_dir) -> None:
+def test_both_worlds_split_sakae_into_the_same_patrol_sectors(maps_dir, sakae_team_ok) -> None:
     """The sectors follow the map and where the brigades start, not their ids: sim_lite's team (its own ids)
     and the live agent (the kernel's ids, from the recorded Sakae team's initial world) give every start area
     the same buildings."""
     from agent.brigade import Brigade
     from agent.world import WorldModel
-    from protocol.messages import KAConnectOK, decode_message
-    from protocol.trace import read_trace
-    from protocol.urn import EntityURN
     from sim_lite.gml import load_map
-    from tools import datapaths
-    from tools.agent_bench import team_traces
     from tools.kernel.scenarios import shipped_path
 
     scenario = Path(str(shipped_path("sakae")))  # the scenario the recorded team played (its refuges too)
@@ -319,11 +314,9 @@ def test_both_worlds_split_sakae_into_the_same_patrol_sectors(maps_dir) -> None:
     ids = team.map.static.building_ids
     sim = {a: frozenset(ids[team.map.sectors(team.starts)[b]].tolist()) for b, a in team.starts}
 
-    trace = team_traces(datapaths.team_trace_dir())[0]
-    ok = next(m for m in (decode_message(f.payload) for f in read_trace(trace).frames) if isinstance(m, KAConnectOK))
-    world = WorldModel.from_connect_ok(ok)
-    mates = sorted(i for i, e in world.entities.items() if e.urn == EntityURN.FIRE_BRIGADE)
-    brigade = Brigade(ok.agent_id, world, make_strategy("extinguish_nearest_to_me"), team=mates)
+    world = WorldModel.from_connect_ok(sakae_team_ok)
+    brigade = Brigade(sakae_team_ok.agent_id, world, make_strategy("extinguish_nearest_to_me"),
+                      team=world.fire_brigade_ids())
     brigade.decide(world.config.ignore_until)
     live_ids = brigade.map.static.building_ids
     live = {a: frozenset(live_ids[brigade.map.sectors(brigade.team_starts)[b]].tolist())
