@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 VERSION = 2
 #: What a brigade says it is doing (`agent.tactics.Status.mode`), by its index on the wire; 0: not said.
 #: Mates divide fires, stagger refills and keep a lookout by these, as the brigades of a shared team do.
-MODES = ("", "fight", "approach", "verify", "patrol", "refill", "rest")
+MODES = ("", "fight", "approach", "verify", "patrol", "refill", "rest", "wet")
 _MODE_CODE = {name: i for i, name in enumerate(MODES) if name}
 #: Steps a changed building state is repeated in our reports (a message may be dropped or emptied).
 REPEAT_CHANGES = 3
@@ -83,7 +83,7 @@ class FireReport:
     search: int = 0  # building it walks toward to look at, 0 none
     target: int = 0  # building it fights, 0 none
     sightings: tuple[Sighting, ...] = ()
-    mode: str = ""  # one of `MODES`: fight, approach, verify, patrol, refill, rest ("" not said)
+    mode: str = ""  # one of `MODES`: fight, approach, verify, patrol, refill, rest, wet ("" not said)
 
 
 def _header(r: FireReport) -> bytes:

@@ -45,6 +45,12 @@ Rules, in order (each one answers a failure measured on the real kernel, see the
    (`TacticalMap.sectors`), a building outside the brigade's own counting `SECTOR_OUTSIDE_WEIGHT` times, so
    a team that starts crowded in one corner still searches the whole city.
 5. **Stuck.** A brigade whose moves leave it in place for `STUCK_AFTER` steps fights any fire within reach.
+6. **Keep the heavy buildings wet.** Water poured on a building that is not burning stays in it and cools it
+   the step it lights (SIMULATION.md §1.5, §2), so a fire there goes out at once, at the cost of 10 % of that
+   building's score (water damage). While the city is quiet (no fire known, every building seen within
+   `WET_QUIET_STEPS`), a brigade with nothing to fight pours into each *heavy* building of its sector, one
+   whose fire its first brigades could not cool (`TacticalMap.wet_quota`), `WET_MARGIN` times the water
+   that cools it at ignition, at most a tank. It shoots only at a building it sees unburnt this step.
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ from typing import Any
 import numpy as np
 
 from agent.decision import rules
-from agent.fireview import BURNT_OUT, UNBURNT, FireConfig, FireView, on_fire
+from agent.fireview import BURNT_OUT, UNBURNT, WATER_DAMAGE, FireConfig, FireView, on_fire
 from agent.sight import SightMap
 
 #: Rough travel speed of a rescue agent, mm per step (≈0.7 m/s over 60 s, PROTOCOL §5.3). Only used to
@@ -122,6 +128,18 @@ STATION_MIN_SHARE = 0.4
 SECTOR_OUTSIDE_WEIGHT = 0.1
 #: Lloyd iterations of the sector partition (it settles within about 20 on the maps we ship).
 SECTOR_ITERATIONS = 50
+#: A building is kept wet (rule 6) when the water that cools it the step it lights exceeds this many full
+#: shots: the one or two brigades that see it first would not hold it. Live (test map, kernel seed 2) a random
+#: fire in 3-floor building 959 took 35 shots from all four brigades and burnt out anyway.
+WET_ABOVE_SHOTS = 2.0
+#: A kept-wet building gets this many times the water that cools it at ignition (at most a tank): heat from
+#: the air and from fires nearby spends some of it before it lights.
+WET_MARGIN = 2.0
+#: The city is quiet, and brigades wet buildings, when no fire is known and every inflammable building was
+#: seen within this many steps (before that, early in a run, an initial fire may burn unseen).
+WET_QUIET_STEPS = 10
+#: Ignition sets a building's energy to this many times its ignition point (SIMULATION.md §1.7).
+IGNITED_FACTOR = 1.5
 
 
 # ------------------------------------------------------------------------------------------- commands
@@ -178,7 +196,7 @@ class Status:
     area: int | None
     xy: tuple[float, float] | None
     water: int
-    mode: str  # fight | approach | verify | patrol | refill | rest
+    mode: str  # fight | approach | verify | patrol | refill | rest | wet
     target: int | None = None  # building index it fights, approaches or verifies
     goal: int | None = None  # area index its patrol heads for
 
@@ -218,6 +236,7 @@ class Memory:
     last_command: Command | None = None
     last_xy: tuple[float, float] | None = None
     last_area: int | None = None
+    wetted: dict[int, int] = field(default_factory=dict)  # building index -> water we poured on it unburnt
 
     @property
     def stuck(self) -> bool:
@@ -281,6 +300,7 @@ class TacticalMap:
         self._vantage: dict[int, np.ndarray] = {}
         self._stations: dict[int, tuple[list[int], float]] = {}
         self._sectors: dict[tuple[tuple[int, int], ...], dict[int, np.ndarray]] = {}
+        self._kept_wet: dict[tuple[tuple[int, int], ...], dict[int, np.ndarray]] = {}
         self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
@@ -548,6 +568,31 @@ class TacticalMap:
         excess = max(float(temperature) - IGNITION_T + 1.0, 0.0) + gain_steps * BURN_GAIN_T
         return excess * float(self.heat_capacity[b]) / WATER_ENERGY
 
+    def wet_quota(self, b: int) -> float:
+        """Water to pour on unburnt building `b` so that it goes out the step it lights (rule 6): `WET_MARGIN`
+        times what cools it from ignition (`IGNITED_FACTOR` × the ignition point, one step of burn gain), at
+        most a tank; 0 for a building that is not heavy (`WET_ABOVE_SHOTS`) or cannot burn."""
+        if not self.static.inflammable[b]:
+            return 0.0
+        need = self.water_needed(b, IGNITED_FACTOR * IGNITION_T, gain_steps=1.0)
+        if need <= WET_ABOVE_SHOTS * float(self.fire.max_water_per_step):
+            return 0.0
+        return min(WET_MARGIN * need, float(self.fire.tank_maximum))
+
+    def kept_wet(self, starts: tuple[tuple[int, int], ...], brigade: int) -> np.ndarray:
+        """Indices of the heavy buildings `brigade` keeps wet, largest quota first: those of its sector
+        (`sectors`, the same split in every brigade of a radio team), or all of them for a brigade whose team's
+        starts are unknown."""
+        hit = self._kept_wet.get(starts)
+        if hit is None:
+            quota = np.array([self.wet_quota(b) for b in range(self.static.n_buildings)])
+            heavy = np.flatnonzero(quota > 0)
+            heavy = heavy[np.argsort(-quota[heavy], kind="stable")]
+            hit = {b: heavy[mask[heavy]] for b, mask in self.sectors(starts).items()} if starts else {}
+            hit[-1] = heavy
+            self._kept_wet[starts] = hit
+        return hit.get(brigade, hit[-1])
+
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
         """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
         water = self.water_needed(b, temperature)
@@ -658,6 +703,9 @@ def decide(s: Situation) -> Command:
         target = _choose_unclaimed(s)
     if target is None:
         mem.target = None
+        wet = _wet(s, here)
+        if wet is not None:
+            return wet
         if _should_top_up(s):
             mem.refilling, mem.voluntary = True, True
             return _refill(s, here)
@@ -786,6 +834,35 @@ def _called_out(s: Situation) -> int | None:
     # walking between the refuge and a fire too big for them.
     need = s.map.water_needed(target, float(s.view.temperature[target]))
     return target if need <= s.me.water else None
+
+
+def _wet(s: Situation, here: int) -> Command | None:
+    """While the city is quiet, pour water on the next heavy building of ours that still needs some (rule 6),
+    or walk to where we can; None when there is nothing to wet or the city is not quiet."""
+    me, mem, tm, cfg = s.me, s.memory, s.map, s.config
+    if s.view.has_fire or me.water < cfg.max_water_per_step or me.xy is None or tm.is_building_area[here]:
+        return None
+    if ((s.last_seen < max(0, s.time - WET_QUIET_STEPS)) & tm.static.inflammable
+            & (s.view.fieryness != BURNT_OUT)).any():
+        return None  # a fire may burn where nobody looked lately
+    walk_to = None
+    for b in tm.kept_wet(s.team_starts, me.id).tolist():
+        left = tm.wet_quota(b) - mem.wetted.get(b, 0)
+        if left <= 0 or int(s.view.fieryness[b]) not in (UNBURNT, WATER_DAMAGE):
+            continue
+        bid = int(s.view.static.building_ids[b])
+        if s.age(b) == 0 and rules.in_range(me.xy, s.view.static.building_xy[b], cfg):
+            amount = int(min(cfg.max_water_per_step, me.water, math.ceil(left)))
+            mem.wetted[b] = mem.wetted.get(b, 0) + amount
+            return _post(s, "wet", b, Extinguish(bid, amount, reason=f"wet {bid}"))
+        if walk_to is None:
+            walk_to = b
+    if walk_to is None:
+        return None
+    path = tm.approach_path(here, walk_to)
+    if path is None or len(path) < 2:
+        return None
+    return _post(s, "wet", walk_to, Move(tuple(path), reason=f"wet {int(s.view.static.building_ids[walk_to])}"))
 
 
 def _should_top_up(s: Situation) -> bool:

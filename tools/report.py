@@ -46,16 +46,20 @@ BURNING_CODES = (1, 2, 3)
 BURNT_OUT = 8
 #: The time-budget categories, in the order they are printed.
 BUDGET = (
-    "useful_extinguish", "extinguish_not_burning", "extinguish_rejected", "to_fire", "to_refill",
+    "useful_extinguish", "extinguish_not_burning", "wetting", "extinguish_rejected", "to_fire", "to_refill",
     "refilling", "search", "rest", "no_command", "disabled", "other",
 )
 BUDGET_LABELS = {
     "useful_extinguish": "useful extinguish", "extinguish_not_burning": "extinguish at a non-burning target",
+    "wetting": "wetting a building seen unburnt",
     "extinguish_rejected": "extinguish rejected by the kernel", "to_fire": "travel to fire",
     "to_refill": "travel to refill", "refilling": "refilling", "search": "search", "rest": "rest",
     "no_command": "no command (none kept by the kernel)", "disabled": "dead or buried", "other": "other command",
 }
 ROOT_CAUSES = ("initial", "random", "explosion")
+#: Fieryness codes of a building that has not burnt (unburnt, water damage): water its sender saw land on one
+#: of these was meant to stay there (the tactics' rule 6), not a shot at a fire that had gone out.
+UNBURNT_CODES = (0, 4)
 
 
 class ReportError(Exception):
@@ -317,8 +321,8 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
     extra = {"to_stale_fire": 0, "rest_with_water_while_unseen_fire": 0, "moves_without_progress": 0}
     ext = {"total": 0, "at_non_burning_target": 0, "accepted": 0, "accepted_at_burning": 0,
            "accepted_at_non_burning": 0, "rejected": 0, "non_burning_target_not_perceived_by_sender": 0,
-           "from_inside_refuge": 0}
-    water = {"on_burning": 0, "on_non_burning": 0}
+           "wetting": 0, "from_inside_refuge": 0}
+    water = {"on_burning": 0, "on_non_burning": 0, "wetting": 0}
     shots: list[tuple[int, int, int, int]] = []  # (step, building index, brigade index, water) accepted
     bxy_of = game.building_xy
     from protocol import messages as m
@@ -343,9 +347,13 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
                 ext["total"] += 1
                 if place in game.refuge_ids:
                     ext["from_inside_refuge"] += 1
-                if not target_burning:
+                perceived = game.seen[t].get(bid, {})
+                wetting = not target_burning and i is not None and perceived.get(i) in UNBURNT_CODES
+                if wetting:
+                    ext["wetting"] += 1
+                elif not target_burning:
                     ext["at_non_burning_target"] += 1
-                    if i is None or i not in game.seen[t].get(bid, {}):
+                    if i is None or i not in perceived:
                         ext["non_burning_target_not_perceived_by_sender"] += 1
                 if accepted:
                     ext["accepted"] += 1
@@ -355,6 +363,9 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
                         ext["accepted_at_burning"] += 1
                         water["on_burning"] += amount
                         cat = "useful_extinguish"
+                    elif wetting:
+                        water["wetting"] += amount
+                        cat = "wetting"
                     else:
                         ext["accepted_at_non_burning"] += 1
                         water["on_non_burning"] += amount
@@ -477,9 +488,11 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
     median_all = _median(censored) if censored else None
     all_found = [e.seen_after for e in episodes if e.seen_after is not None]
     headline = {
-        "extinguish_non_burning_pct": (round(100.0 * ext["at_non_burning_target"] / ext["total"], 1)
-                                       if ext["total"] else None),
+        # Of the commands meant for a fire: wetting shots (at buildings their sender saw unburnt) aside.
+        "extinguish_non_burning_pct": (round(100.0 * ext["at_non_burning_target"] / (ext["total"] - ext["wetting"]), 1)
+                                       if ext["total"] > ext["wetting"] else None),
         "extinguish_commands": ext["total"],
+        "wetting_commands": ext["wetting"],
         "roots": len(roots),
         "roots_seen": len(found),
         "roots_never_seen": never,
@@ -492,8 +505,10 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
 
     final = fier[T]
     radio = _radio_summary(game)
-    counts = {"burning": int(((final >= 1) & (final <= 3)).sum()), "put_out": int(((final >= 4) & (final <= 7)).sum()),
-              "burnt_out": int((final == BURNT_OUT).sum()), "never_burnt": int((final == 0).sum())}
+    # Water damage (code 4) is a building that got water and never burnt: kept wet, or a shot gone astray.
+    counts = {"burning": int(((final >= 1) & (final <= 3)).sum()), "put_out": int(((final >= 5) & (final <= 7)).sum()),
+              "burnt_out": int((final == BURNT_OUT).sum()), "never_burnt": int(np.isin(final, UNBURNT_CODES).sum()),
+              "water_damaged": int((final == 4).sum())}
     return Report(
         source=source, steps=T, buildings=n, inflammable=int(game.inflammable.sum()), brigades=k,
         building_term=None, final_score=None, final_counts=counts, episodes=episodes, ignition_flags=flag_rows,
@@ -596,12 +611,15 @@ def format_text(rep: Report, *, all_episodes: bool = False) -> str:
         lines.append(f"final score {rep.final_score}, building term √B {rep.building_term}")
     c = rep.final_counts
     lines.append(f"at the end: {c['burnt_out']} burnt out, {c['burning']} burning, {c['put_out']} put out, "
-                 f"{c['never_burnt']} never burnt")
+                 f"{c['never_burnt']} never burnt" + (f" ({c['water_damaged']} of them water-damaged)"
+                                                     if c.get("water_damaged") else ""))
     lines.append("")
     pct = h["extinguish_non_burning_pct"]
+    wet = rep.extinguish["wetting"]
     lines.append(f"extinguish commands at non-burning targets: "
                  f"{'-' if pct is None else f'{pct}%'} ({rep.extinguish['at_non_burning_target']} of "
-                 f"{rep.extinguish['total']})")
+                 f"{rep.extinguish['total'] - wet}"
+                 + (f"; besides, {wet} wetting shots at buildings their sender saw unburnt)" if wet else ")"))
     med = h["median_ignition_to_first_seen"]
     med_found = h["median_ignition_to_first_seen_found_only"]
     lines.append(f"median ignition -> first seen (initial, random and explosion fires): "
@@ -636,7 +654,8 @@ def format_text(rep: Report, *, all_episodes: bool = False) -> str:
                  f"moves that left the brigade where it was: {rep.budget_extra['moves_without_progress']}")
     w = rep.water
     lines.append(f"water: {w['on_burning']} on burning buildings, {w['on_non_burning']} wasted on non-burning "
-                 f"ones ({'-' if w['wasted_pct'] is None else str(w['wasted_pct']) + '%'}); "
+                 f"ones ({'-' if w['wasted_pct'] is None else str(w['wasted_pct']) + '%'}), "
+                 f"{w['wetting']} kept in unburnt ones; "
                  f"{rep.extinguish['rejected']} extinguish commands rejected, "
                  f"{rep.extinguish['from_inside_refuge']} sent from inside a refuge")
     share = 100.0 * rep.fire_steps_unseen / rep.fire_steps if rep.fire_steps else 0.0
@@ -663,7 +682,8 @@ def format_text(rep: Report, *, all_episodes: bool = False) -> str:
 
 _FINAL_COLOURS = {"never_burnt": "#e6e6e6", "put_out": "#9ecae1", "burnt_out": "#67000d", "burning": "#fd8d3c"}
 _BUDGET_COLOURS = {
-    "useful_extinguish": "#2ca02c", "extinguish_not_burning": "#d62728", "extinguish_rejected": "#ff9896",
+    "useful_extinguish": "#2ca02c", "extinguish_not_burning": "#d62728", "wetting": "#17becf",
+    "extinguish_rejected": "#ff9896",
     "to_fire": "#ff7f0e", "to_refill": "#1f77b4", "refilling": "#aec7e8", "search": "#9467bd",
     "rest": "#c7c7c7", "no_command": "#000000", "disabled": "#8c564b", "other": "#e377c2",
 }
@@ -692,7 +712,7 @@ def draw(rep: Report, path: Path) -> Path:
             continue
         f = int(final[i])
         state = ("burnt_out" if f == BURNT_OUT else "burning" if 1 <= f <= 3 else
-                 "put_out" if 4 <= f <= 7 else "never_burnt")
+                 "put_out" if 5 <= f <= 7 else "never_burnt")
         bid = int(game.building_ids[i])
         edge = "#2ca02c" if bid in game.refuge_ids else "#555555"
         ax_map.add_patch(Polygon(outline / 1000.0, closed=True, facecolor=_FINAL_COLOURS[state], edgecolor=edge,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import fb_worlds as worlds
@@ -398,11 +399,19 @@ def test_a_fight_for_the_whole_team_leaves_one_brigade_looking_out():
     assert sum(isinstance(a, Move) and a.reason.startswith("patrol") for a in actions) == 1
 
 
-def _test_map_situation(traces_dir, mates: list[tactics.Status], me_area: int) -> tactics.Situation:
-    """Building 959 burning hot on the test map, every other building unseen for 20 steps, and `mates`."""
+def _test_map_situation(traces_dir, mates: list[tactics.Status], me_area: int,
+                        floors: dict[int, int] | None = None) -> tactics.Situation:
+    """Building 959 burning hot on the test map, every other building unseen for 20 steps, and `mates`; the
+    recorded run's buildings, or these `floors`."""
     msgs = [decode_message(f.payload) for f in read_trace(traces_dir / "test-firebrigade-1.jsonl.gz").frames
             if f.dir == "to_agent"]
-    w = WorldModel.from_connect_ok(next(m for m in msgs if isinstance(m, KAConnectOK)))
+    ok = next(m for m in msgs if isinstance(m, KAConnectOK))
+    entities = list(ok.entities)
+    if floors:
+        entities = [e._replace(properties=tuple(p._replace(value=floors[e.id]) if p.urn == P.FLOORS else p
+                                                for p in e.properties)) if e.id in floors else e
+                    for e in entities]
+    w = WorldModel.from_entities(entities, ok.config)
     t = 30
     sense(w, 10, {int(b): 0 for b in w.static.building_ids})
     sense(w, t, {959: (1, 300)})
@@ -554,3 +563,85 @@ def test_with_no_fire_known_all_but_two_brigades_hold_the_stations_that_see_most
     # Where the stations see too little of the city (Sakae: ten see a fifth) nobody holds one.
     tm._stations[2] = (stations, tactics.STATION_MIN_SHARE - 0.01)
     assert play(0).reason.startswith("patrol")
+
+
+def test_the_quota_of_a_heavy_building_is_twice_the_water_that_cools_it_the_step_it_lights(
+        traces_dir, kernel_seed_2_buildings):
+    """Rule 6's quota, from the fire model's numbers (SIMULATION.md §1.1, §1.7): a wooden building holds
+    heat 1.1 per m³ of its 3 m floors; ignition sets it to 70.5°; each water unit takes 20 energy away."""
+    s = _test_map_situation(traces_dir, [], 968, kernel_seed_2_buildings[0])
+    tm, st = s.map, s.map.static
+    cooled = 0
+    for b in range(st.n_buildings):
+        if not st.inflammable[b]:
+            assert tm.wet_quota(b) == 0.0  # a refuge cannot burn
+            continue
+        capacity = st.ground_area[b] * st.floors[b] * 3.0 * tactics.HEAT_CAPACITY.get(int(st.material[b]), 1.5)
+        need = (70.5 - 47.0 + 1.0 + tactics.BURN_GAIN_T) * capacity / 20.0
+        expected = min(2.0 * need, 15000.0) if need > 2 * 3000 else 0.0
+        assert tm.wet_quota(b) == pytest.approx(expected)
+        cooled += expected > 0
+    assert tm.wet_quota(st.index_of[959]) > 0  # 324 m², 3 floors: the live seed-2 loss
+    assert 2 <= cooled <= st.n_buildings // 4  # a few heavy buildings, not the city
+    # The recorded run drew 2 floors for 959 and no building as heavy.
+    light = _test_map_situation(traces_dir, [], 968).map
+    assert not any(light.wet_quota(b) for b in range(st.n_buildings))
+
+
+def test_a_quiet_city_keeps_its_heavy_buildings_wet(traces_dir, kernel_seed_2_buildings):
+    """Live (test map, kernel seed 2) a random fire in heavy building 959 took 35 shots from all four brigades
+    and burnt out. Kept wet, the same ignition on the same seed went out the step it lit (code 5, 16°). With
+    no fire known and every building seen lately, a brigade with nothing to fight pours each heavy building's
+    quota on it from where it sees it, largest first, then walks to the next."""
+    s = _no_fire(_test_map_situation(traces_dir, [], 968, kernel_seed_2_buildings[0]))
+    tm, static = s.map, s.view.static
+    s.last_seen[:] = s.time
+    heavy = tm.kept_wet((), s.me.id).tolist()
+    assert heavy and [tm.wet_quota(b) for b in heavy] == sorted((tm.wet_quota(b) for b in heavy), reverse=True)
+    first = heavy[0]
+    spot = int(tm.graph.ids[tm.vantage(first)[0]])
+    xy = tuple(float(c) for c in tm.graph.xy[tm.graph.index[spot]])
+    memory = tactics.Memory()
+    s = replace(s, memory=memory, me=replace(s.me, area=spot, xy=xy))
+    quota, poured = tm.wet_quota(first), 0
+    bid = int(static.building_ids[first])
+    while poured < quota:
+        a = tactics.decide(s)
+        assert a == Extinguish(bid, int(min(3000, math.ceil(quota - poured))), reason=f"wet {bid}"), a
+        poured += a.water
+    assert memory.wetted == {first: poured} and s.board.status[s.me.id].mode == "wet"
+    # Its quota given, the brigade turns to the next heavy building, walking if it is out of range.
+    a = tactics.decide(s)
+    assert isinstance(a, Extinguish | Move) and a.reason == f"wet {int(static.building_ids[heavy[1]])}", a
+
+    def fresh(**kw) -> tactics.Command:
+        return tactics.decide(replace(s, memory=tactics.Memory(), **kw))
+
+    assert fresh() == Extinguish(bid, 3000, reason=f"wet {bid}")
+    wet = s.view.fieryness.copy()
+    wet[first] = 4  # water-damaged: still wetted until its quota is in
+    assert fresh(view=replace(s.view, fieryness=wet)) == Extinguish(bid, 3000, reason=f"wet {bid}")
+    # Not when a fire is known, nor while part of the city has gone unseen, nor with less than a shot left.
+    burning = s.view.fieryness.copy()
+    burning[static.index_of[939]] = 1
+    assert not fresh(view=replace(s.view, fieryness=burning)).reason.startswith("wet")
+    unseen = s.last_seen.copy()
+    unseen[static.index_of[939]] = s.time - tactics.WET_QUIET_STEPS - 1
+    assert not fresh(last_seen=unseen).reason.startswith("wet")
+    assert not fresh(me=replace(s.me, water=2999)).reason.startswith("wet")
+    # A building that has burnt (put out, code 5) is left alone.
+    done = s.view.fieryness.copy()
+    done[first] = 5
+    assert fresh(view=replace(s.view, fieryness=done)).reason != f"wet {bid}"
+
+
+def test_each_heavy_building_is_kept_wet_by_one_brigade_of_the_team(traces_dir, kernel_seed_2_buildings):
+    """A radio brigade cannot hear how much water a mate poured: each heavy building belongs to the brigade
+    whose sector holds it, a split every brigade computes alike from the team's start areas."""
+    s = _test_map_situation(traces_dir, [], 968, kernel_seed_2_buildings[0])
+    tm = s.map
+    starts = tuple((worlds.BRIGADE + k, a) for k, a in enumerate((968, 255, 960, 275)))
+    owned = [tm.kept_wet(starts, b).tolist() for b, _ in starts]
+    everyone = sorted(b for part in owned for b in part)
+    assert everyone == sorted(tm.kept_wet((), worlds.BRIGADE).tolist())  # each heavy building once
+    assert sum(1 for part in owned if part) >= 2

@@ -15,7 +15,7 @@ from protocol.urn import EntityURN
 from tools import cli
 from tools.kernel import gamelog
 from tools.kernel.gamelog import GameLog, read_game, replay_scores
-from tools.report import BUDGET, analyse, read_ignition_out, read_traces, report_run
+from tools.report import BUDGET, analyse, format_text, read_ignition_out, read_traces, report_run
 
 DATA = Path(__file__).parent / "data"
 LOG = DATA / "test-fire-era-300.log.xz"
@@ -62,7 +62,8 @@ def test_extinguish_count_matches_a_plain_scan_of_the_commands(rep, game):
     assert rep.extinguish["at_non_burning_target"] == 3
     assert rep.headline["extinguish_non_burning_pct"] == 15.0
     assert rep.extinguish["accepted"] == 20 and rep.extinguish["rejected"] == 0
-    assert rep.water == {"on_burning": 51000, "on_non_burning": 9000, "wasted_pct": 15.0}
+    assert rep.water == {"on_burning": 51000, "on_non_burning": 9000, "wetting": 0, "wasted_pct": 15.0}
+    assert rep.extinguish["wetting"] == 0  # the recorded team had no wetting rule
 
 
 def test_fire_steps_agree_with_the_score_replay(rep):
@@ -204,6 +205,37 @@ def test_acceptance_staleness_and_refill_classification():
     assert rep.headline["median_ignition_to_first_seen_found_only"] == 1.0
     # Fire-steps: 10 at the end of 1, 2; 11 at the end of 4, 5 (step 6 has no next perception); one seen.
     assert (rep.fire_steps, rep.fire_steps_unseen) == (4, 3)
+
+
+def test_water_on_a_building_its_sender_saw_unburnt_is_wetting_not_a_ghost_shot():
+    """The tactics' rule 6 pours water on heavy buildings that do not burn. A shot at a target the sender saw
+    unburnt (or water-damaged) that step is counted as wetting, apart from shots at fires already out."""
+    g = _tiny(5)
+    g.fieryness[3:, 1] = 4  # 11 water-damaged from the first wetting on
+    g.seen[2][1] = {1: 0}  # brigade 1 sees 11 unburnt, then water-damaged
+    g.seen[3][1] = {1: 4}
+    g.actions[2][1] = m.AKExtinguish(agent_id=1, time=2, target=11, water=3000)
+    g.actions[3][1] = m.AKExtinguish(agent_id=1, time=3, target=11, water=3000)
+    g.water[2:, 0] = 12000
+    g.water[3:, 0] = 9000
+    # Brigade 2 shoots 10 after it is out (code 5, and seen so): that one is a ghost shot.
+    g.fieryness[1:3, 0] = 2
+    g.fieryness[3:, 0] = 5
+    g.seen[4][2] = {0: 5}
+    g.actions[4][2] = m.AKExtinguish(agent_id=2, time=4, target=10, water=3000)
+    g.water[4:, 1] = 12000
+    rep = analyse(g, source="tiny")
+    assert rep.extinguish["total"] == 3 and rep.extinguish["wetting"] == 2
+    assert rep.extinguish["at_non_burning_target"] == 1
+    assert rep.headline["extinguish_non_burning_pct"] == 100.0  # of the one shot meant for a fire
+    assert rep.headline["wetting_commands"] == 2
+    assert rep.water == {"on_burning": 0, "on_non_burning": 3000, "wetting": 6000, "wasted_pct": 100.0}
+    assert rep.budget["wetting"] == 2 and rep.budget["extinguish_not_burning"] == 1
+    # At the end 11 is water-damaged: it never burnt, and is not counted as put out (10 is).
+    assert rep.final_counts == {"burning": 0, "put_out": 1, "burnt_out": 0, "never_burnt": 2, "water_damaged": 1}
+    text = format_text(rep)
+    assert "1 of 1; besides, 2 wetting shots" in text and "6000 kept in unburnt ones" in text
+    assert "2 never burnt (1 of them water-damaged)" in text
 
 
 def test_refill_at_a_refuge_counts_before_the_extinguish():

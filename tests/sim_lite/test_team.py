@@ -322,3 +322,38 @@ def test_both_worlds_split_sakae_into_the_same_patrol_sectors(maps_dir, sakae_te
     live = {a: frozenset(live_ids[brigade.map.sectors(brigade.team_starts)[b]].tolist())
             for b, a in brigade.team_starts}
     assert len(sim) == 12 and live == sim
+
+
+def test_a_quiet_team_keeps_the_heavy_buildings_wet_and_a_fire_there_goes_out_the_step_it_lights(
+        fire_era_map, map_config, fire_era_scenario, kernel_seed_2_buildings) -> None:
+    """Rule 6 in sim_lite, on the buildings of live kernel seed 2: once the initial fires are out and the city
+    is quiet, the radio team pours water on the heavy buildings, the water stays there, and an ignition of
+    such a building is cooled at once (code 5); lit before any wetting, the same building burns."""
+    from sim_lite.gml import with_floors_and_codes
+    from sim_lite.team import tactical_map
+
+    city = with_floors_and_codes(fire_era_map, *kernel_seed_2_buildings, source="kernel seed 2")
+    env = fire_era_env(city, map_config, fire_era_scenario, "radio", steps=150)
+    tm = tactical_map(city, env.graph, env.perception_config, env.config)
+    heavy = tm.kept_wet((), -1)
+    assert {int(city.building_ids[b]) for b in heavy} >= {959, 249}
+    b959 = int(np.flatnonzero(city.building_ids == 959)[0])
+
+    view, _ = env.reset(seed=2)
+    env.ignite_next([b959])
+    env.step([])
+    assert on_fire(env.fire.fieryness[b959 : b959 + 1])[0]  # dry, it lights and burns (the truth, not a view)
+
+    view, _ = env.reset(seed=2)
+    team = env.team(make_strategy("extinguish_nearest_to_me"))
+    for _ in range(120):
+        view, *_ = env.step(team.commands(view, env.brigade_areas()))
+    assert not on_fire(env.fire.fieryness).any()
+    unburnt = heavy[env.fire.fieryness[heavy] <= 4]  # the initial fire 254 is heavy too, and was put out
+    assert b959 in unburnt and len(unburnt) >= 2
+    held = env.fire.water[unburnt]
+    assert (held > 0).all() and (env.fire.fieryness[unburnt] == 4).all()  # wet: water-damaged, never burnt
+    assert held.sum() <= sum(tm.wet_quota(b) for b in unburnt)
+    env.ignite_next([b959])
+    env.step(team.commands(view, env.brigade_areas()))
+    assert env.fire.fieryness[b959] == 5  # lit and cooled within the step: put out, minor damage
