@@ -8,10 +8,11 @@ and works out, from the true world and what each brigade perceived:
   ignition of the ignition simulator, a gas-station explosion, or spread from the neighbours), when a
   brigade first saw it burning, when it first got water, and how it ended;
 - the team's time budget: every brigade-step classified by what its command did;
-- the water put on buildings that were not burning;
+- the water put on buildings that were not burning: *wetting* where the sender saw the target unburnt or
+  water-damaged in that step (the tactics' rule 6 keeps heavy buildings wet on purpose), wasted otherwise;
 - the fire-steps no brigade saw;
-- the headline figures of issue 13: the share of extinguish commands aimed at a non-burning target, and the
-  median time from a root ignition to its first sighting.
+- the headline figures of issue 13: the share of extinguish commands aimed at a non-burning target (of those
+  meant for a fire, wetting aside), and the median time from a root ignition to its first sighting.
 
 How the log is read (see `tools.kernel.gamelog.GameLog`): the perception of step t shows the world at the
 end of t−1, and the commands of step t act on that world. So a fire that starts burning at the end of step s
