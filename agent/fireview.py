@@ -20,6 +20,8 @@ UNBURNT, HEATING, BURNING, INFERNO = 0, 1, 2, 3
 WATER_DAMAGE, MINOR_DAMAGE, MODERATE_DAMAGE, SEVERE_DAMAGE, BURNT_OUT = 4, 5, 6, 7, 8
 # Short names of the codes 0-8, for column headers and labels.
 FIERYNESS_NAMES = ("unburnt", "heating", "burning", "inferno", "watered", "minor", "moderate", "severe", "burnt out")
+#: Codes of a building that has never burnt: untouched, or watered while not burning (its fuel is whole).
+NEVER_BURNT = (UNBURNT, WATER_DAMAGE)
 #: Refuge fieryness codes at which the fire simulator refuses to refill (PROTOCOL.md §5.2).
 REFUGE_NO_REFILL_FIERYNESS = frozenset((INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE))
 

@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 
 from agent.decision import rules
-from agent.fireview import BURNT_OUT, UNBURNT, WATER_DAMAGE, FireConfig, FireView, on_fire
+from agent.fireview import BURNT_OUT, NEVER_BURNT, UNBURNT, FireConfig, FireView, on_fire
 from agent.sight import SightMap
 
 #: Rough travel speed of a rescue agent, mm per step (≈0.7 m/s over 60 s, PROTOCOL §5.3). Only used to
@@ -89,7 +89,6 @@ WATER_ENERGY = 20.0
 IGNITION_T = 47.0
 #: Heat capacity per m³ by building code (0 wood, 1 steel, 2 concrete; others count as concrete).
 HEAT_CAPACITY = {0: 1.1, 1: 1.0, 2: 1.5}
-FLOOR_HEIGHT_M = 3.0
 #: Patrol weight of a stale building next to a known fire (`fire_neighbours`), against 1 elsewhere.
 NEAR_FIRE_WEIGHT = 4.0
 #: A free brigade below this share of a full tank tops up, if few mates are refilling.
@@ -296,11 +295,12 @@ class TacticalMap:
                 self.is_refuge_area[graph.index[r]] = True
         # Heat capacity of each building (SIMULATION.md §1.1), for the brigades a fire needs.
         cap = np.array([HEAT_CAPACITY.get(int(m), HEAT_CAPACITY[2]) for m in static.material], dtype=np.float64)
-        self.heat_capacity = static.ground_area * static.floors * FLOOR_HEIGHT_M * cap
+        self.heat_capacity = static.volume * cap
         self._vantage: dict[int, np.ndarray] = {}
         self._stations: dict[int, tuple[list[int], float]] = {}
         self._sectors: dict[tuple[tuple[int, int], ...], dict[int, np.ndarray]] = {}
-        self._kept_wet: dict[tuple[tuple[int, int], ...], dict[int, np.ndarray]] = {}
+        self._wet_quota: np.ndarray | None = None
+        self._kept_wet: dict[tuple[tuple[int, int], ...], tuple[np.ndarray, dict[int, np.ndarray]]] = {}
         self._approach: dict[int, tuple[list[float], list[int]]] = {}
         self.bad_vantage: dict[int, set[int]] = {}  # building index -> area indices that did not show it
         self.hopeless: set[int] = set()  # building indices without any vantage left
@@ -572,12 +572,16 @@ class TacticalMap:
         """Water to pour on unburnt building `b` so that it goes out the step it lights (rule 6): `WET_MARGIN`
         times what cools it from ignition (`IGNITED_FACTOR` × the ignition point, one step of burn gain), at
         most a tank; 0 for a building that is not heavy (`WET_ABOVE_SHOTS`) or cannot burn."""
-        if not self.static.inflammable[b]:
-            return 0.0
-        need = self.water_needed(b, IGNITED_FACTOR * IGNITION_T, gain_steps=1.0)
-        if need <= WET_ABOVE_SHOTS * float(self.fire.max_water_per_step):
-            return 0.0
-        return min(WET_MARGIN * need, float(self.fire.tank_maximum))
+        return float(self._wet_quotas()[b])
+
+    def _wet_quotas(self) -> np.ndarray:
+        """`wet_quota` of every building, computed once per map."""
+        if self._wet_quota is None:
+            need = np.array([self.water_needed(k, IGNITED_FACTOR * IGNITION_T, gain_steps=1.0)
+                             for k in range(self.static.n_buildings)])
+            heavy = self.static.inflammable & (need > WET_ABOVE_SHOTS * float(self.fire.max_water_per_step))
+            self._wet_quota = np.where(heavy, np.minimum(WET_MARGIN * need, float(self.fire.tank_maximum)), 0.0)
+        return self._wet_quota
 
     def kept_wet(self, starts: tuple[tuple[int, int], ...], brigade: int) -> np.ndarray:
         """Indices of the heavy buildings `brigade` keeps wet, largest quota first: those of its sector
@@ -585,13 +589,13 @@ class TacticalMap:
         starts are unknown."""
         hit = self._kept_wet.get(starts)
         if hit is None:
-            quota = np.array([self.wet_quota(b) for b in range(self.static.n_buildings)])
+            quota = self._wet_quotas()
             heavy = np.flatnonzero(quota > 0)
             heavy = heavy[np.argsort(-quota[heavy], kind="stable")]
-            hit = {b: heavy[mask[heavy]] for b, mask in self.sectors(starts).items()} if starts else {}
-            hit[-1] = heavy
+            hit = heavy, ({b: heavy[mask[heavy]] for b, mask in self.sectors(starts).items()} if starts else {})
             self._kept_wet[starts] = hit
-        return hit.get(brigade, hit[-1])
+        every, by_brigade = hit
+        return by_brigade.get(brigade, every)
 
     def brigades_needed(self, b: int, temperature: float, team: int) -> int:
         """Brigades that cool burning building `b` within `COOL_WITHIN_STEPS` full shots each."""
@@ -842,23 +846,20 @@ def _wet(s: Situation, here: int) -> Command | None:
     me, mem, tm, cfg = s.me, s.memory, s.map, s.config
     if s.view.has_fire or me.water < cfg.max_water_per_step or me.xy is None or tm.is_building_area[here]:
         return None
-    if ((s.last_seen < max(0, s.time - WET_QUIET_STEPS)) & tm.static.inflammable
-            & (s.view.fieryness != BURNT_OUT)).any():
+    fier = s.view.fieryness
+    due = [(b, left) for b in tm.kept_wet(s.team_starts, me.id).tolist()
+           if (left := tm.wet_quota(b) - mem.wetted.get(b, 0)) > 0 and int(fier[b]) in NEVER_BURNT]
+    if not due:  # most steps: every one of ours has its quota (the scan below is over the whole city)
+        return None
+    if ((s.last_seen < max(0, s.time - WET_QUIET_STEPS)) & tm.static.inflammable & (fier != BURNT_OUT)).any():
         return None  # a fire may burn where nobody looked lately
-    walk_to = None
-    for b in tm.kept_wet(s.team_starts, me.id).tolist():
-        left = tm.wet_quota(b) - mem.wetted.get(b, 0)
-        if left <= 0 or int(s.view.fieryness[b]) not in (UNBURNT, WATER_DAMAGE):
-            continue
-        bid = int(s.view.static.building_ids[b])
+    for b, left in due:
         if s.age(b) == 0 and rules.in_range(me.xy, s.view.static.building_xy[b], cfg):
             amount = int(min(cfg.max_water_per_step, me.water, math.ceil(left)))
             mem.wetted[b] = mem.wetted.get(b, 0) + amount
-            return _post(s, "wet", b, Extinguish(bid, amount, reason=f"wet {bid}"))
-        if walk_to is None:
-            walk_to = b
-    if walk_to is None:
-        return None
+            return _post(s, "wet", b, Extinguish(int(s.view.static.building_ids[b]), amount,
+                                                 reason=f"wet {int(s.view.static.building_ids[b])}"))
+    walk_to = due[0][0]
     path = tm.approach_path(here, walk_to)
     if path is None or len(path) < 2:
         return None
@@ -1029,7 +1030,7 @@ def _station(s: Situation, here: int) -> Command | None:
     """With no fire known, the brigade of id rank r (among itself and the mates it hears) holds the team's
     station r while r < team size − `ROAMING_BRIGADES`; None for the others, when a fire is known, or when
     the stations see too little of the city (`STATION_MIN_SHARE`)."""
-    if not _stations_used(s) or on_fire(s.view.fieryness).any():
+    if not _stations_used(s) or s.view.has_fire:
         return None
     stations, _ = s.map.stations(s.team_size - ROAMING_BRIGADES)
     team = sorted({s.me.id, *(mate for mate, _ in s.board.mates(s.me.id, s.time))})

@@ -40,11 +40,10 @@ from typing import Any
 
 import numpy as np
 
+from agent.fireview import BURNT_OUT, NEVER_BURNT
 from tools.kernel.errors import KernelRunError
 from tools.kernel.gamelog import GameLog, read_game, replay_scores
 
-BURNING_CODES = (1, 2, 3)
-BURNT_OUT = 8
 #: The time-budget categories, in the order they are printed.
 BUDGET = (
     "useful_extinguish", "extinguish_not_burning", "wetting", "extinguish_rejected", "to_fire", "to_refill",
@@ -58,9 +57,6 @@ BUDGET_LABELS = {
     "no_command": "no command (none kept by the kernel)", "disabled": "dead or buried", "other": "other command",
 }
 ROOT_CAUSES = ("initial", "random", "explosion")
-#: Fieryness codes of a building that has not burnt (unburnt, water damage): water its sender saw land on one
-#: of these was meant to stay there (the tactics' rule 6), not a shot at a fire that had gone out.
-UNBURNT_CODES = (0, 4)
 
 
 class ReportError(Exception):
@@ -349,7 +345,9 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
                 if place in game.refuge_ids:
                     ext["from_inside_refuge"] += 1
                 perceived = game.seen[t].get(bid, {})
-                wetting = not target_burning and i is not None and perceived.get(i) in UNBURNT_CODES
+                # Water its sender saw land on a building that never burnt was meant to stay there (the tactics'
+                # rule 6), not a shot at a fire that had gone out.
+                wetting = not target_burning and i is not None and perceived.get(i) in NEVER_BURNT
                 if wetting:
                     ext["wetting"] += 1
                 elif not target_burning:
@@ -508,7 +506,7 @@ def analyse(game: GameLog, *, source: str, ignition: IgnitionLog | None = None,
     radio = _radio_summary(game)
     # Water damage (code 4) is a building that got water and never burnt: kept wet, or a shot gone astray.
     counts = {"burning": int(((final >= 1) & (final <= 3)).sum()), "put_out": int(((final >= 5) & (final <= 7)).sum()),
-              "burnt_out": int((final == BURNT_OUT).sum()), "never_burnt": int(np.isin(final, UNBURNT_CODES).sum()),
+              "burnt_out": int((final == BURNT_OUT).sum()), "never_burnt": int(np.isin(final, NEVER_BURNT).sum()),
               "water_damaged": int((final == 4).sum())}
     return Report(
         source=source, steps=T, buildings=n, inflammable=int(game.inflammable.sum()), brigades=k,
