@@ -227,7 +227,7 @@ def test_sim_lite_plays_the_buildings_a_kernel_run_drew(maps_dir) -> None:
     """The game log's initial world gives the floors and codes the kernel's GIS drew; sim_lite plays them."""
     from sim_lite.gml import MapError, with_floors_and_codes
 
-    series_, drawn = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    series_, drawn, _ = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
     assert series_.steps == 300
     test = maps_dir / "test"
     env = fd.sim_env(test, None, "fire-era", 10, gis_seed=3, buildings=drawn)
@@ -255,7 +255,7 @@ def test_kernel_buildings_from_live_runs_are_saved_and_replayed(monkeypatch, tmp
                  "--rcrs-home", str(home), "--kernel-seeds", "1", "--run-dir", str(tmp_path / "r"),
                  "--kernel-buildings", "--json", "--json-file", str(saved)]) == 0
     live = json.loads(capsys.readouterr().out)
-    _, drawn = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    _, drawn, _ = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
     assert live["kernel"]["buildings"] == [drawn.to_json()] and live["buildings"].startswith("the kernel runs'")
     # Read back from the file, sim_lite plays the same buildings and so the same episodes.
     assert main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "2", "--steps", "30",
@@ -272,3 +272,78 @@ def test_kernel_buildings_from_live_runs_are_saved_and_replayed(monkeypatch, tmp
     assert code != 0 and "holds no kernel buildings" in err and "Traceback" not in err
     code = main(["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "1", "--kernel-buildings"])
     assert code != 0 and "give --rcrs-home or --kernel-results" in capsys.readouterr().err
+
+
+def test_kernel_run_reads_the_random_fires_its_ignition_simulator_started(maps_dir) -> None:
+    """The game log's IGNITION flags are the kernel seed's random ignitions; sim_lite replays them at their steps."""
+    from agent.decision.strategies import make_strategy
+    from sim_lite.env import run_episode
+
+    _, drawn, fires = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    assert len(fires.flags) == 12 and fires.flags[:2] == ((48, 905), (56, 958)) and fires.gas_heating == {}
+    assert [t for t, _ in fires.flags] == sorted(t for t, _ in fires.flags)
+    test = maps_dir / "test"
+    lit = {}
+    for name, ignitions in (("replayed", fires), ("drawn", None)):
+        env = fd.sim_env(test, None, "fire-era", 60, buildings=drawn, ignitions=ignitions)
+        at = env.city.building_ids.tolist().index(958)
+        seen: list[int] = []
+        run_episode(env, make_strategy("adf", rng=np.random.default_rng(0)), seed=0,
+                    on_step=lambda view, info, env=env, at=at, seen=seen: seen.append(int(env._fier[at])))
+        lit[name] = next((t for t, f in enumerate(seen, 1) if f), None)
+    assert lit == {"replayed": 57, "drawn": None}  # flagged at 56, it burns from 57; sim_lite's own draw spares it
+    back = fd.KernelIgnitions.from_json(json.loads(json.dumps(fires.to_json())), "saved")
+    assert back.flags == fires.flags and back.gas_heating == fires.gas_heating
+    with pytest.raises(fd.FidelityError, match="saved: kernel ignitions are not"):
+        fd.KernelIgnitions.from_json({"flags": [[1]]}, "saved")
+    with pytest.raises(fd.FidelityError, match="run-y/rescue.log.xz: its ignitions are not this map's"):
+        fd.KernelIgnitions(((3, 1),), {}, "run-y/rescue.log.xz").schedule(env.city)
+
+
+def test_a_gas_station_blast_is_left_to_sim_lite_and_the_random_fires_are_replayed(maps_dir) -> None:
+    """A blast the kernel raised the step after a gas station first heated is not a random ignition: sim_lite's
+    own gas stations explode when its fires reach them. A random flag in the same step stays."""
+    from sim_lite.city import GAS_STATION
+    from sim_lite.ignition import gas_blasts
+
+    with fd.temp_workdir() as work:
+        sakae = maps_dir / "sakae-fire-era"
+        city = fd.sim_env(sakae, fd.kernel_scenario_file(sakae, None, Path(work)), "fire-era", 10).city
+    ids = city.building_ids.tolist()
+    gas = int(np.flatnonzero(city.building_urn == GAS_STATION)[0])
+    blast = gas_blasts(city)[gas].tolist()
+    other = next(i for i in range(len(ids)) if i not in blast)
+    flags = ((12, ids[other]),) + tuple((151, ids[b]) for b in blast) + ((151, ids[other + 1]),)
+    schedule = fd.KernelIgnitions(flags, {ids[gas]: 150}).schedule(city)
+    assert len(blast) > 1 and other + 1 not in blast
+    assert schedule == ((12, (other,)), (151, (other + 1,)))
+    # The same flags without that gas station heating first are random ignitions, all replayed.
+    assert fd.KernelIgnitions(flags, {}).schedule(city)[1] == (151, tuple(sorted(blast + [other + 1])))
+
+
+def test_kernel_ignitions_from_live_runs_are_saved_and_replayed(monkeypatch, tmp_path, capsys, maps_dir) -> None:
+    _, home = _fake_live(monkeypatch, tmp_path)
+    saved = tmp_path / "k.json"
+    test = str(maps_dir / "test")
+    args = ["fidelity", "episodes", "--map", test, "--strategy", "adf", "--seeds", "2", "--steps", "60"]
+    assert main([*args, "--rcrs-home", str(home), "--kernel-seeds", "1", "--run-dir", str(tmp_path / "r"),
+                 "--kernel-buildings", "--kernel-ignitions", "--json", "--json-file", str(saved)]) == 0
+    live = json.loads(capsys.readouterr().out)
+    _, _, fires = fd.kernel_run(DATA / "test-fire-era-300.log.xz")
+    assert live["kernel"]["ignitions"] == [fires.to_json()] and live["ignitions"].startswith("the kernel runs'")
+    # Read back from the file, sim_lite plays the same fires and so the same episodes; drawn fires differ.
+    assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--kernel-ignitions", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["sim"]["runs"] == live["sim"]["runs"]
+    assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--json"]) == 0
+    drawn = json.loads(capsys.readouterr().out)
+    assert drawn["sim"]["runs"] != live["sim"]["runs"] and drawn["ignitions"].startswith("random ignitions drawn")
+    # A file saved without ignitions cannot replay them: one clear error; nor can no kernel runs at all.
+    del live["kernel"]["ignitions"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(live))
+    code = main([*args, "--kernel-results", str(old), "--kernel-ignitions"])
+    err = capsys.readouterr().err
+    assert code != 0 and "holds no kernel ignitions for --kernel-ignitions" in err and "Traceback" not in err
+    assert main([*args, "--kernel-ignitions"]) != 0
+    assert "--kernel-ignitions plays the kernel runs' random ignitions: give --rcrs-home" in capsys.readouterr().err

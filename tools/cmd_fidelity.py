@@ -76,6 +76,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     built.add_argument("--kernel-buildings", action="store_true",
                        help="sim_lite seed i plays the floors and building codes kernel run i mod n drew (from its "
                             "game log, or saved in --kernel-results): both worlds play the same buildings")
+    p.add_argument("--kernel-ignitions", action="store_true",
+                   help="sim_lite seed i replays the random ignitions of kernel run i mod n (from its game log, "
+                        "or saved in --kernel-results) instead of drawing them; with --kernel-buildings both worlds "
+                        "play the same city and the same random fires")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
 
@@ -118,7 +122,7 @@ def kernel_plan(seeds: list[int], repeats: int) -> list[tuple[int, int]]:
 
 
 def _live_runs(args: argparse.Namespace, map_dir: Path, scenario: Path | None, player,
-               say) -> list[tuple[fd.Series, fd.KernelBuildings]]:
+               say) -> list[tuple[fd.Series, fd.KernelBuildings, fd.KernelIgnitions]]:
     import tempfile
 
     from agent import client
@@ -155,7 +159,8 @@ def _table(report: dict) -> str:
              f"{report['player']}; sim_lite seeds 0-{len(report['sim']['final']['sqrt_b']) - 1} "
              f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'} "
              f"({report.get('kernel_team', 'radio')} team)",
-             f"sim_lite's buildings: {report.get('buildings', 'drawn per seed')}",
+             f"sim_lite's buildings: {report.get('buildings', 'drawn per seed')}; "
+             f"its fires: {report.get('ignitions', 'random ignitions drawn at the profile rate')}",
              "sim_lite range is its 10-90 % quantiles; kernel values marked * lie outside it", ""]
     head = "| step | " + " | ".join(fd.METRICS) + " |"
     lines += [head, "|---|" + "---|" * len(fd.METRICS)]
@@ -198,12 +203,15 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    if args.kernel_buildings and rcrs_home is None and args.kernel_results is None:
-        raise UsageError("--kernel-buildings plays the kernel runs' buildings: give --rcrs-home or --kernel-results")
+    for flag, on, what in (("--kernel-buildings", args.kernel_buildings, "buildings"),
+                           ("--kernel-ignitions", args.kernel_ignitions, "random ignitions")):
+        if on and rcrs_home is None and args.kernel_results is None:
+            raise UsageError(f"{flag} plays the kernel runs' {what}: give --rcrs-home or --kernel-results")
 
     kernel_runs: list[fd.Series] = []
     kernel_seeds: list[int] = []
     buildings: list[fd.KernelBuildings] | None = None
+    ignitions: list[fd.KernelIgnitions] | None = None
     if args.kernel_results is not None:
         try:
             data = json.loads(args.kernel_results.read_text(encoding="utf-8"))
@@ -212,11 +220,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             kernel_runs, kernel_seeds = fd.kernel_runs_from_json(data, str(args.kernel_results))
             buildings = fd.kernel_buildings_from_json(data, str(args.kernel_results))
+            ignitions = fd.kernel_ignitions_from_json(data, str(args.kernel_results))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
-        if args.kernel_buildings and not buildings:
-            raise UsageError(f"--kernel-results {args.kernel_results} holds no kernel buildings (saved by an older "
-                             "version, or no kernel runs): play the kernel runs again with --rcrs-home")
+        for flag, on, saved, what in (("--kernel-buildings", args.kernel_buildings, buildings, "buildings"),
+                                      ("--kernel-ignitions", args.kernel_ignitions, ignitions, "ignitions")):
+            if on and not saved:
+                raise UsageError(f"--kernel-results {args.kernel_results} holds no kernel {what} for {flag} (saved "
+                                 "by an older version, or no kernel runs): play the kernel runs again with --rcrs-home")
 
     with fd.temp_workdir() as work:
         try:
@@ -228,7 +239,8 @@ def run(args: argparse.Namespace) -> int:
         if rcrs_home is not None:
             args.rcrs_home = rcrs_home
             played = _live_runs(args, map_dir, scenario, player, say)
-            kernel_runs, buildings = [s for s, _ in played], [b for _, b in played]
+            kernel_runs = [s for s, _, _ in played]
+            buildings, ignitions = [b for _, b, _ in played], [i for _, _, i in played]
             kernel_seeds = [seed for seed, _ in kernel_plan(args.kernel_seeds, args.repeats)]
         try:
             sim_runs = []
@@ -237,7 +249,8 @@ def run(args: argparse.Namespace) -> int:
                     say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
                 env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
                                  gis_seed=None if args.fixed_buildings else seed, team=args.team,
-                                 buildings=buildings[seed % len(buildings)] if args.kernel_buildings else None)
+                                 buildings=buildings[seed % len(buildings)] if args.kernel_buildings else None,
+                                 ignitions=ignitions[seed % len(ignitions)] if args.kernel_ignitions else None)
                 sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
@@ -247,8 +260,10 @@ def run(args: argparse.Namespace) -> int:
             "perception": args.perception, "steps": args.steps, "kernel_team": args.team,
             "buildings": "the GML's" if args.fixed_buildings else
             "the kernel runs' (sim_lite seed i: kernel run i mod n)" if args.kernel_buildings else
-            "drawn per seed as the kernel's GIS does"}
-    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings)
+            "drawn per seed as the kernel's GIS does",
+            "ignitions": "the kernel runs' random ignitions (sim_lite seed i: kernel run i mod n)"
+            if args.kernel_ignitions else "random ignitions drawn at the profile's rate"}
+    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings, ignitions)
     text = json.dumps(report, sort_keys=True)
     if args.json_file is not None:
         atomic_write(args.json_file, text + "\n")

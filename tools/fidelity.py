@@ -15,7 +15,8 @@ and building codes drawn per seed as the kernel's GIS draws them per run, or (`k
 ones the kernel runs drew: sim_lite seed i then plays the buildings of kernel run i mod n. A kernel seed
 always draws the same buildings, and on Sakae they move a run's √B by more than the team does (the radio
 team on kernel seed 1's buildings: sim_lite mean 0.47; on seed 4's: 0.75), so with few kernel seeds only
-this compares like with like.
+this compares like with like. The random ignitions likewise: drawn at the profile's rate, or (`ignitions`)
+replayed from kernel run i mod n, which start the same fires at the same steps for every strategy on a seed.
 
 Kernel figures come from the run's game log (`tools.kernel.gamelog.records`): fieryness from the updates,
 each brigade's WATER_QUANTITY from the updates, AKExtinguish from the logged commands.
@@ -33,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from agent.fireview import HEATING
 from protocol import iter_fields, read_varint
 from protocol.errors import ProtocolError
 from protocol.messages import AKExtinguish, decode_message
@@ -106,11 +108,13 @@ def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> S
 
 
 def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los",
-            gis_seed: int | None = None, team: str = "shared", buildings: KernelBuildings | None = None):
+            gis_seed: int | None = None, team: str = "shared", buildings: KernelBuildings | None = None,
+            ignitions: KernelIgnitions | None = None):
     """The sim_lite env of a fidelity run (see the module docstring). With `gis_seed`, floors and building
     codes are drawn as the kernel's GIS draws them when the map's gis.cfg asks for it (the test map and Sakae
     do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own. With
-    `buildings` (instead), they are the ones a kernel run drew."""
+    `buildings` (instead), they are the ones a kernel run drew. With `ignitions`, the random ignitions are
+    that kernel run's, at its steps, instead of drawn at the profile's rate."""
     from sim_lite.env import FireEnv, read_map_config
     from sim_lite.fire import FireParams
     from sim_lite.gml import MapError, load_map, with_floors_and_codes
@@ -128,8 +132,10 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
         raise FidelityError(str(exc)) from None
     world = get_profile(profile)
     lam = world.ignition_rate(cfg.random_lambda)
+    schedule = None if ignitions is None else ignitions.schedule(city)
     return FireEnv(city, profile=world, fire_config=cfg.fire_config, params=params, steps=steps,
-                   ignition=IgnitionParams(random_lambda=lam), early_termination=False, civilians_walk=True,
+                   ignition=IgnitionParams(random_lambda=lam, schedule=schedule), early_termination=False,
+                   civilians_walk=True,
                    collapse=True, perception=perception, perception_config=cfg.perception, team=team,
                    radio_noise=cfg.radio_noise)
 
@@ -184,13 +190,60 @@ class KernelBuildings:
         return KernelBuildings(floors, codes, source)
 
 
+@dataclass(frozen=True)
+class KernelIgnitions:
+    """The IGNITION flags one kernel run raised after its start, as (step, building id), and the step each gas
+    station first showed fieryness 1. The random ignitions are the flags no gas-station blast explains. The
+    ignition simulator draws them from its own shuffled list (SIMULATION.md §4), so a kernel seed always starts
+    the same random fires, whatever the brigades do."""
+
+    flags: tuple[tuple[int, int], ...]
+    gas_heating: dict[int, int]  # gas station id -> first step at fieryness 1
+    source: str = "kernel run"
+
+    def schedule(self, city: Any) -> tuple[tuple[int, tuple[int, ...]], ...]:
+        """The random ignitions as sim_lite's `IgnitionParams.schedule` on `city` (building indices): every flag
+        except those of a gas-station blast, which the kernel raises the step after the station first heats and
+        sim_lite's own gas stations raise when its fires get there."""
+        from sim_lite.ignition import gas_blasts
+
+        index = {int(b): i for i, b in enumerate(city.building_ids.tolist())}
+        foreign = sorted({b for _, b in self.flags if b not in index} | {g for g in self.gas_heating if g not in index})
+        if foreign:
+            raise FidelityError(f"{self.source}: its ignitions are not this map's (buildings {foreign[:5]} "
+                                "are not on it)")
+        blasts = gas_blasts(city)
+        blasted: dict[int, set[int]] = {}
+        for g, t in self.gas_heating.items():
+            blasted.setdefault(t + 1, set()).update(blasts.get(index[g], np.zeros(0, dtype=np.int64)).tolist())
+        by_step: dict[int, list[int]] = {}
+        for t, b in self.flags:
+            if index[b] not in blasted.get(t, ()):
+                by_step.setdefault(t, []).append(index[b])
+        return tuple((t, tuple(sorted(set(ids)))) for t, ids in sorted(by_step.items()))
+
+    def to_json(self) -> dict:
+        return {"flags": [list(f) for f in self.flags], "gas_heating": sorted([g, t] for g, t in self.gas_heating.items())}
+
+    @staticmethod
+    def from_json(data: Any, source: str) -> KernelIgnitions:
+        try:
+            flags = tuple((int(t), int(b)) for t, b in data["flags"])
+            heating = {int(g): int(t) for g, t in data["gas_heating"]}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise FidelityError(f"{source}: kernel ignitions are not {{flags: [[step, id]], gas_heating: "
+                                f"[[id, step]]}} ({exc!r})") from None
+        return KernelIgnitions(flags, heating, source)
+
+
 def kernel_series(game_log: Path) -> Series:
     """The figures after every logged step of a kernel run, from its game log."""
     return kernel_run(game_log)[0]
 
 
-def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
-    """The figures after every logged step of a kernel run, and the buildings it played, from its game log."""
+def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings, KernelIgnitions]:
+    """The figures after every logged step of a kernel run, the buildings it played and the fires its
+    ignition simulator started, from its game log."""
     from tools.kernel.errors import KernelRunError
     from tools.kernel.gamelog import initial_world, records, update_record
 
@@ -200,6 +253,9 @@ def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
     water: dict[int, int] = {}
     scorer: Scorer | None = None
     extinguish: dict[int, int] = {}
+    flags: list[tuple[int, int]] = []
+    gas: set[int] = set()
+    gas_heating: dict[int, int] = {}
     rows: list[dict[str, float]] = []
     try:
         for number, payload in records(Path(game_log)):
@@ -208,6 +264,7 @@ def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
                 index, fier, scorer = world.index, world.fieryness, world.scorer
                 water = {e.id: int(e.value(PropertyURN.WATER_QUANTITY, 0)) for e in world.entities
                          if e.urn == EntityURN.FIRE_BRIGADE}
+                gas = {e.id for e in world.entities if e.urn == EntityURN.GAS_STATION and e.id in index}
                 drawn = [e for e in world.entities if e.value(PropertyURN.FLOORS) is not None]
                 buildings = KernelBuildings({e.id: int(e.value(PropertyURN.FLOORS)) for e in drawn},
                                             {e.id: int(e.value(PropertyURN.BUILDING_CODE, 0)) for e in drawn},
@@ -229,6 +286,10 @@ def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
                             v = c.value(PropertyURN.FIERYNESS)
                             if v is not None:
                                 fier[index[c.id]] = int(v)
+                                if c.id in gas and int(v) == HEATING:
+                                    gas_heating.setdefault(c.id, int(time))
+                            if c.value(PropertyURN.IGNITION):
+                                flags.append((int(time), c.id))
                         elif c.id in water:
                             v = c.value(PropertyURN.WATER_QUANTITY)
                             if v is not None:
@@ -242,7 +303,7 @@ def kernel_run(game_log: Path) -> tuple[Series, KernelBuildings]:
         raise KernelRunError(f"{game_log}: unreadable game log ({exc})") from None
     if fier is None or buildings is None:
         raise KernelRunError(f"{game_log} holds no initial world (not a complete rcrs-server game log?)")
-    return Series.of(rows), buildings
+    return Series.of(rows), buildings, KernelIgnitions(tuple(flags), gas_heating, str(game_log))
 
 
 # ------------------------------------------------------------------------------------------- comparing
@@ -273,10 +334,11 @@ def final_values(series: Sequence[Series], steps: int) -> dict[str, list[float]]
 
 
 def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, meta: dict,
-                kernel_seeds: Sequence[int], kernel_buildings: Sequence[KernelBuildings] | None = None) -> dict:
+                kernel_seeds: Sequence[int], kernel_buildings: Sequence[KernelBuildings] | None = None,
+                kernel_ignitions: Sequence[KernelIgnitions] | None = None) -> dict:
     """`kernel_seeds[i]` is the seed of kernel run i; a seed listed again is a repeat of it, and the mean
-    difference then weighs each seed by its repeats' mean. `kernel_buildings[i]`: the buildings run i
-    played (saved, so a later run can play sim_lite on them)."""
+    difference then weighs each seed by its repeats' mean. `kernel_buildings[i]` and `kernel_ignitions[i]`:
+    the buildings run i played and the fires it started (saved, so a later run can play sim_lite on them)."""
     cps = tuple(c for c in CHECKPOINTS if c <= steps)
     saved = tuple(sorted({*cps, steps}))  # the runs keep the last step too, so a saved file gives the finals
     out = {**meta, **compare(sim, kernel, cps),
@@ -286,6 +348,8 @@ def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, met
                       "runs": [k.checkpoints(saved) for k in kernel]}}
     if kernel_buildings:
         out["kernel"]["buildings"] = [b.to_json() for b in kernel_buildings]
+    if kernel_ignitions:
+        out["kernel"]["ignitions"] = [i.to_json() for i in kernel_ignitions]
     if kernel:
         from tools.evaluation import seed_means, seed_spread
 
@@ -336,10 +400,20 @@ def kernel_buildings_from_json(data: dict, source: str) -> list[KernelBuildings]
     return [KernelBuildings.from_json(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
 
 
+def kernel_ignitions_from_json(data: dict, source: str) -> list[KernelIgnitions] | None:
+    """The fires each saved kernel run started ("kernel": {"ignitions": [...]}), None if the file has none."""
+    rows = data.get("kernel", {}).get("ignitions") if isinstance(data.get("kernel"), dict) else None
+    if rows is None:
+        return None
+    if not isinstance(rows, list) or len(rows) != len(data["kernel"].get("runs", ())):
+        raise FidelityError(f"{source}: kernel ignitions must be one entry per kernel run")
+    return [KernelIgnitions.from_json(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
+
+
 def temp_workdir() -> tempfile.TemporaryDirectory:
     return tempfile.TemporaryDirectory(prefix="firebrigade-fidelity-")
 
 
-__all__ = ["CHECKPOINTS", "METRICS", "Series", "FidelityError", "KernelBuildings", "sim_series", "sim_env",
-           "kernel_series", "kernel_run", "compare", "report_json", "kernel_runs_from_json",
-           "kernel_buildings_from_json", "kernel_scenario_file", "quantile_range"]
+__all__ = ["CHECKPOINTS", "METRICS", "Series", "FidelityError", "KernelBuildings", "KernelIgnitions", "sim_series",
+           "sim_env", "kernel_series", "kernel_run", "compare", "report_json", "kernel_runs_from_json",
+           "kernel_buildings_from_json", "kernel_ignitions_from_json", "kernel_scenario_file", "quantile_range"]
