@@ -80,6 +80,7 @@ from agent.fireview import (
 from sim_lite import cache
 from sim_lite.city import City
 from sim_lite.geometry import cell_coverage, sample_ray_hits, walls_of
+from sim_lite.java_random import gaussians
 from sim_lite.rcrs_cfg import read_cfgs
 
 log = logging.getLogger(__name__)
@@ -92,6 +93,7 @@ FUEL_HIGH, FUEL_LOW = 0.66, 0.33  # fieryness fuel bands (§1.6)
 NEGLIGIBLE_HEAT = 1e-3
 #: Cooling passes over at most this many watered buildings run building by building (`FireModel._cool_each`).
 SCALAR_COOL_MAX = 8
+KERNEL_NOISE_STEPS = 512  # burning steps of the kernel's noise stream drawn up front (a building burns ≤ 200)
 FULL_GRID_CELLS = 4096  # grids up to this many cells are diffused whole, larger ones on the active region
 
 
@@ -131,6 +133,10 @@ class FireParams:
     steel_ignition: float = _key(47.0, "resq-fire.steel_ignition")
     concrete_ignition: float = _key(47.0, "resq-fire.concrete_ignition")
     ray_seed: int = _key(1023, "random.seed")  # the ray draw (one per seed)
+    # The burn-rate noise. None: a fresh draw per building and step (§1.9 allows it). A kernel seed: the server's
+    # own stream, in which every building's k-th burn gets the k-th value of java.util.Random(seed)'s Gaussians
+    # (§1.4 step 5), so all fires of a run burn fast or slow together, as on the kernel with that random.seed.
+    kernel_noise_seed: int | None = None
 
     @classmethod
     def from_config(cls, cfg_dir: str | Path, **overrides) -> FireParams:
@@ -451,6 +457,7 @@ class FireModel:
         self._burnable = self.inflammable & self._has_capacity
         self._warm_energy = NEGLIGIBLE_HEAT * self._cap_safe
         self._rad_coef = p.radiation_coefficient * p.stefan_boltzmann * pre.wall_area
+        self._kernel_noise = None if p.kernel_noise_seed is None else gaussians(p.kernel_noise_seed, KERNEL_NOISE_STEPS)
 
         # Building↔air coupling: Q = α_ab·S·(p/100)·(T_c − T_b); buildings without capacity do not couple.
         # Pairs are kept sorted by building so per-building sums are contiguous segments (np.add.reduceat).
@@ -507,6 +514,7 @@ class FireModel:
         # Active air region (padded-grid [i0, i1) × [j0, j1)); None = all air is cold.
         self._box: tuple[int, int, int, int] | None = None
         self.time = 0
+        self._burns = np.zeros(self.n, dtype=np.int64)  # burning steps so far, per building (the kernel's noise)
 
     @property
     def air(self) -> np.ndarray:
@@ -577,7 +585,13 @@ class FireModel:
         if idx.size == 0:
             return
         f0 = self.initial_fuel[idx]
-        if p.burn_rate_sd > 0:
+        if self._kernel_noise is not None:
+            k = self._burns[idx]
+            if k.max() >= self._kernel_noise.size:  # a building that burned that long: draw the stream further
+                self._kernel_noise = gaussians(p.kernel_noise_seed, 2 * int(k.max()) + 1)
+            g = p.burn_rate_mean + p.burn_rate_sd * self._kernel_noise[k]
+            self._burns[idx] = k + 1
+        elif p.burn_rate_sd > 0:
             g = self.rng.normal(p.burn_rate_mean, p.burn_rate_sd, idx.size)
         else:
             g = p.burn_rate_mean

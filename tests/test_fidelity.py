@@ -347,3 +347,34 @@ def test_kernel_ignitions_from_live_runs_are_saved_and_replayed(monkeypatch, tmp
     assert code != 0 and "holds no kernel ignitions for --kernel-ignitions" in err and "Traceback" not in err
     assert main([*args, "--kernel-ignitions"]) != 0
     assert "--kernel-ignitions plays the kernel runs' random ignitions: give --rcrs-home" in capsys.readouterr().err
+
+
+def test_kernel_world_plays_the_kernel_seeds_buildings_fires_and_burn_noise(monkeypatch, tmp_path, capsys,
+                                                                             maps_dir) -> None:
+    """--kernel-world is the three together; the burn noise is that of the kernel run's random.seed."""
+    _, home = _fake_live(monkeypatch, tmp_path)
+    saved = tmp_path / "k.json"
+    args = ["fidelity", "episodes", "--map", str(maps_dir / "test"), "--strategy", "adf", "--seeds", "2",
+            "--steps", "60"]
+    assert main([*args, "--rcrs-home", str(home), "--kernel-seeds", "3", "--run-dir", str(tmp_path / "r"),
+                 "--kernel-world", "--json", "--json-file", str(saved)]) == 0
+    world = json.loads(capsys.readouterr().out)
+    assert world["buildings"].startswith("the kernel runs'") and world["ignitions"].startswith("the kernel runs'")
+    assert world["burn_noise"].startswith("the kernel's stream") and world["kernel"]["seeds"] == [3]
+    assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--kernel-ignitions",
+                 "--kernel-burn-noise", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sim"]["runs"] == world["sim"]["runs"]
+    assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--kernel-ignitions", "--json"]) == 0
+    own_noise = json.loads(capsys.readouterr().out)
+    assert own_noise["sim"]["runs"] != world["sim"]["runs"] and own_noise["burn_noise"] == "sim_lite's own draws"
+    # The noise follows the seed: the same saved runs relabelled as seed 4 burn differently.
+    relabelled = json.loads(saved.read_text())
+    relabelled["kernel"]["seeds"] = [4]
+    other = tmp_path / "seed4.json"
+    other.write_text(json.dumps(relabelled))
+    assert main([*args, "--kernel-results", str(other), "--kernel-world", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sim"]["runs"] != world["sim"]["runs"]
+    assert main([*args, "--kernel-results", str(saved), "--kernel-world", "--fixed-buildings"]) != 0
+    assert "cannot keep the GML's" in capsys.readouterr().err
+    assert main([*args, "--kernel-burn-noise"]) != 0
+    assert "--kernel-burn-noise plays the kernel runs' burn noise: give --rcrs-home" in capsys.readouterr().err

@@ -80,6 +80,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="sim_lite seed i replays the random ignitions of kernel run i mod n (from its game log, "
                         "or saved in --kernel-results) instead of drawing them; with --kernel-buildings both worlds "
                         "play the same city and the same random fires")
+    p.add_argument("--kernel-burn-noise", action="store_true",
+                   help="sim_lite seed i burns with the noise stream of kernel run i mod n's random.seed (the "
+                        "kernel's fire simulator hands every building the same one), instead of its own draws")
+    p.add_argument("--kernel-world", action="store_true",
+                   help="all three of --kernel-buildings, --kernel-ignitions and --kernel-burn-noise: sim_lite plays "
+                        "each kernel seed's own world, so that only the fights differ")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--json-file", type=Path, metavar="FILE", help="also write that JSON object to FILE")
 
@@ -160,7 +166,8 @@ def _table(report: dict) -> str:
              f"({report['perception']}), kernel seeds {report['kernel']['seeds'] or 'none'} "
              f"({report.get('kernel_team', 'radio')} team)",
              f"sim_lite's buildings: {report.get('buildings', 'drawn per seed')}; "
-             f"its fires: {report.get('ignitions', 'random ignitions drawn at the profile rate')}",
+             f"its fires: {report.get('ignitions', 'random ignitions drawn at the profile rate')}; "
+             f"burn noise: {report.get('burn_noise', 'its own draws')}",
              "sim_lite range is its 10-90 % quantiles; kernel values marked * lie outside it", ""]
     head = "| step | " + " | ".join(fd.METRICS) + " |"
     lines += [head, "|---|" + "---|" * len(fd.METRICS)]
@@ -203,8 +210,14 @@ def run(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
+    if args.kernel_world:
+        if args.fixed_buildings:
+            raise UsageError("--kernel-world plays the kernel runs' buildings: it cannot keep the GML's "
+                             "(--fixed-buildings)")
+        args.kernel_buildings = args.kernel_ignitions = args.kernel_burn_noise = True
     for flag, on, what in (("--kernel-buildings", args.kernel_buildings, "buildings"),
-                           ("--kernel-ignitions", args.kernel_ignitions, "random ignitions")):
+                           ("--kernel-ignitions", args.kernel_ignitions, "random ignitions"),
+                           ("--kernel-burn-noise", args.kernel_burn_noise, "burn noise")):
         if on and rcrs_home is None and args.kernel_results is None:
             raise UsageError(f"{flag} plays the kernel runs' {what}: give --rcrs-home or --kernel-results")
 
@@ -228,6 +241,9 @@ def run(args: argparse.Namespace) -> int:
             if on and not saved:
                 raise UsageError(f"--kernel-results {args.kernel_results} holds no kernel {what} for {flag} (saved "
                                  "by an older version, or no kernel runs): play the kernel runs again with --rcrs-home")
+        if args.kernel_burn_noise and not kernel_seeds:
+            raise UsageError(f"--kernel-results {args.kernel_results} holds no kernel runs: --kernel-burn-noise "
+                             "needs their seeds")
 
     with fd.temp_workdir() as work:
         try:
@@ -250,7 +266,9 @@ def run(args: argparse.Namespace) -> int:
                 env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
                                  gis_seed=None if args.fixed_buildings else seed, team=args.team,
                                  buildings=buildings[seed % len(buildings)] if args.kernel_buildings else None,
-                                 ignitions=ignitions[seed % len(ignitions)] if args.kernel_ignitions else None)
+                                 ignitions=ignitions[seed % len(ignitions)] if args.kernel_ignitions else None,
+                                 kernel_noise_seed=kernel_seeds[seed % len(kernel_seeds)]
+                                 if args.kernel_burn_noise else None)
                 sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None
@@ -262,7 +280,9 @@ def run(args: argparse.Namespace) -> int:
             "the kernel runs' (sim_lite seed i: kernel run i mod n)" if args.kernel_buildings else
             "drawn per seed as the kernel's GIS does",
             "ignitions": "the kernel runs' random ignitions (sim_lite seed i: kernel run i mod n)"
-            if args.kernel_ignitions else "random ignitions drawn at the profile's rate"}
+            if args.kernel_ignitions else "random ignitions drawn at the profile's rate",
+            "burn_noise": "the kernel's stream of each run's random.seed (sim_lite seed i: kernel run i mod n)"
+            if args.kernel_burn_noise else "sim_lite's own draws"}
     report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings, ignitions)
     text = json.dumps(report, sort_keys=True)
     if args.json_file is not None:

@@ -17,6 +17,9 @@ always draws the same buildings, and on Sakae they move a run's √B by more tha
 team on kernel seed 1's buildings: sim_lite mean 0.47; on seed 4's: 0.75), so with few kernel seeds only
 this compares like with like. The random ignitions likewise: drawn at the profile's rate, or (`ignitions`)
 replayed from kernel run i mod n, which start the same fires at the same steps for every strategy on a seed.
+And the burn-rate noise: sim_lite's own draws, or (`kernel_noise_seed`) the one stream that the kernel's fire
+simulator hands every building on that random.seed, so that a seed's fires all burn as fast as on the kernel.
+With all three, sim_lite plays the kernel seed's own world, and only the fights and the radio are left to differ.
 
 Kernel figures come from the run's game log (`tools.kernel.gamelog.records`): fieryness from the updates,
 each brigade's WATER_QUANTITY from the updates, AKExtinguish from the logged commands.
@@ -109,12 +112,13 @@ def sim_series(env: Any, strategy_factory: Callable[[int], Any], seed: int) -> S
 
 def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int, *, perception: str = "los",
             gis_seed: int | None = None, team: str = "shared", buildings: KernelBuildings | None = None,
-            ignitions: KernelIgnitions | None = None):
+            ignitions: KernelIgnitions | None = None, kernel_noise_seed: int | None = None):
     """The sim_lite env of a fidelity run (see the module docstring). With `gis_seed`, floors and building
     codes are drawn as the kernel's GIS draws them when the map's gis.cfg asks for it (the test map and Sakae
     do: floors 1–3, codes 75/20/5 %), a fresh draw per seed as each kernel seed makes its own. With
     `buildings` (instead), they are the ones a kernel run drew. With `ignitions`, the random ignitions are
-    that kernel run's, at its steps, instead of drawn at the profile's rate."""
+    that kernel run's, at its steps, instead of drawn at the profile's rate. With `kernel_noise_seed`, the
+    fires burn with the noise stream the kernel's fire simulator draws on that random.seed."""
     from sim_lite.env import FireEnv, read_map_config
     from sim_lite.fire import FireParams
     from sim_lite.gml import MapError, load_map, with_floors_and_codes
@@ -127,7 +131,8 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
         if buildings is not None:
             city = with_floors_and_codes(city, buildings.floors, buildings.codes, buildings.source)
         cfg = read_map_config(map_dir)
-        params = FireParams.from_config(map_dir / "config") if (map_dir / "config").is_dir() else FireParams()
+        params = (FireParams.from_config(map_dir / "config", kernel_noise_seed=kernel_noise_seed)
+                  if (map_dir / "config").is_dir() else FireParams(kernel_noise_seed=kernel_noise_seed))
     except (MapError, ValueError) as exc:
         raise FidelityError(str(exc)) from None
     world = get_profile(profile)

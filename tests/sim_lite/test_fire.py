@@ -396,3 +396,48 @@ def test_on_fire_is_codes_1_to_3_for_every_integer_and_any_dtype() -> None:
         assert got.dtype == bool and np.array_equal(got, w), dtype
     assert on_fire(np.array([[0, 2], [3, 9]])).tolist() == [[False, True], [True, False]]
     assert bool(on_fire(np.int64(2))) and not bool(on_fire(np.int64(8)))
+
+
+def test_the_kernels_noise_stream_is_java_util_randoms_gaussians() -> None:
+    """Values printed by `new java.util.Random(seed).nextGaussian()` on OpenJDK 17."""
+    from sim_lite.java_random import gaussians
+
+    assert gaussians(1, 5).tolist() == [1.561581040188955, -0.6081826070068602, -1.0912278829447088,
+                                        -0.6245401364066232, -1.1182832102556484]
+    assert float(gaussians(1023, 1000).sum()) == pytest.approx(10.843174250515212, abs=1e-9)
+    assert gaussians(1, 4).tolist() == gaussians(1, 5)[:4].tolist()  # an odd count ends inside a pair
+
+
+def test_with_the_kernels_noise_every_building_burns_its_kth_step_alike() -> None:
+    """The server gives each building its own java.util.Random(random.seed): two identical buildings lit at
+    different steps burn through the same noise, step for step, and a second model replays it bit for bit."""
+    from sim_lite.java_random import gaussians
+
+    city = box_city([Box(20000.0, 20000.0, 10, 1, 0), Box(150000.0, 150000.0, 10, 1, 0)])
+    params = FireParams(ray_seed=1023, kernel_noise_seed=7)
+    pre = precompute(city, params, use_cache=False, grid_bounds=(0.0, 0.0, 200000.0, 200000.0))
+
+    def burnt_per_step(rng_seed: int) -> np.ndarray:
+        m = FireModel(city, params, rng=np.random.default_rng(rng_seed), precomputed=pre)
+        m.ignite([0])
+        out = []
+        for t in range(12):
+            if t == 4:
+                m.ignite([1])
+            before = m.fuel.copy()
+            m.step()
+            out.append(before - m.fuel)
+        return np.array(out)
+
+    a = burnt_per_step(0)
+    assert np.array_equal(a, burnt_per_step(99))  # the episode's own generator plays no part
+    # Far apart, the two buildings do not heat each other: B's k-th burn is A's k-th, four steps later.
+    np.testing.assert_allclose(a[4:, 1], a[:8, 0], rtol=1e-9)
+    # The first burn is f0·(T/1000)·g with T = 70.5 (the ignition) and g the stream's first value.
+    f0 = float(FireModel(city, params, rng=np.random.default_rng(0), precomputed=pre).initial_fuel[0])
+    g = params.burn_rate_mean + params.burn_rate_sd * gaussians(7, 1)[0]
+    assert a[0, 0] == pytest.approx(f0 * 0.0705 * g, rel=1e-9)
+    own = FireModel(city, FireParams(ray_seed=1023), rng=np.random.default_rng(0), precomputed=pre)
+    own.ignite([0])
+    own.step()
+    assert own.initial_fuel[0] - own.fuel[0] != pytest.approx(a[0, 0], rel=1e-6)  # its own draw differs
