@@ -361,12 +361,23 @@ def test_kernel_world_plays_the_kernel_seeds_buildings_fires_and_burn_noise(monk
     world = json.loads(capsys.readouterr().out)
     assert world["buildings"].startswith("the kernel runs'") and world["ignitions"].startswith("the kernel runs'")
     assert world["burn_noise"].startswith("the kernel's stream") and world["kernel"]["seeds"] == [3]
+    # Each kernel run is also judged against the sim_lite seeds of its own world.
+    (row,) = world["by_kernel_seed"]
+    lo, hi = row["sim_range"]
+    kb = world["kernel"]["final"]["sqrt_b"][0]
+    assert row["seed"] == 3 and row["sim_seeds"] == 2 and row["kernel_sqrt_b"] == [kb]
+    assert row["sim_mean"] == pytest.approx(np.mean(world["sim"]["final"]["sqrt_b"]))
+    assert row["inside"][0] == (lo <= kb <= hi and row["sim_burnt_out_range"][0] <= row["kernel_burnt_out"][0]
+                                <= row["sim_burnt_out_range"][1])
+    assert world["final_inside"]["same_world"] == {"count": int(row["inside"][0]), "of": 1}
     assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--kernel-ignitions",
                  "--kernel-burn-noise", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["sim"]["runs"] == world["sim"]["runs"]
     assert main([*args, "--kernel-results", str(saved), "--kernel-buildings", "--kernel-ignitions", "--json"]) == 0
     own_noise = json.loads(capsys.readouterr().out)
     assert own_noise["sim"]["runs"] != world["sim"]["runs"] and own_noise["burn_noise"] == "sim_lite's own draws"
+    assert main([*args, "--kernel-results", str(saved), "--json"]) == 0
+    assert "by_kernel_seed" not in json.loads(capsys.readouterr().out)  # drawn worlds: nothing to pair
     # The noise follows the seed: the same saved runs relabelled as seed 4 burn differently.
     relabelled = json.loads(saved.read_text())
     relabelled["kernel"]["seeds"] = [4]

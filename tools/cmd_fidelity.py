@@ -184,6 +184,15 @@ def _table(report: dict) -> str:
     if fin:
         lines += ["", f"final √B and burnt-out both inside sim_lite's range in {fin['count']} of {fin['of']} kernel "
                       f"runs; mean final √B kernel − sim_lite = {fin['mean_sqrt_b_difference']:+.3f}"]
+        for row in report.get("by_kernel_seed", ()):
+            lo, hi = row["sim_range"]
+            kv = " ".join(f"{b:.3f}" + ("" if ok else "*") for b, ok in zip(row["kernel_sqrt_b"], row["inside"],
+                                                                           strict=True))
+            lines.append(f"kernel seed {row['seed']}'s world: kernel √B {kv}; its {row['sim_seeds']} sim_lite seeds "
+                         f"{row['sim_mean']:.3f} ({lo:.3f}–{hi:.3f})")
+        if "same_world" in fin:
+            lines.append(f"against the sim_lite seeds of their own world: {fin['same_world']['count']} of "
+                         f"{fin['same_world']['of']} kernel runs inside")
         spread = report["kernel"].get("sqrt_b_spread") or {}
         within, between = spread.get("within_seed_sd"), spread.get("between_seed_sd")
         if within is not None:
@@ -283,7 +292,10 @@ def run(args: argparse.Namespace) -> int:
             if args.kernel_ignitions else "random ignitions drawn at the profile's rate",
             "burn_noise": "the kernel's stream of each run's random.seed (sim_lite seed i: kernel run i mod n)"
             if args.kernel_burn_noise else "sim_lite's own draws"}
-    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings, ignitions)
+    # Which kernel seed's world each sim_lite seed played (its buildings, fires or burn noise), if any.
+    same_world = args.kernel_buildings or args.kernel_ignitions or args.kernel_burn_noise
+    sim_worlds = [kernel_seeds[j % len(kernel_seeds)] for j in range(args.seeds)] if same_world else None
+    report = fd.report_json(sim_runs, kernel_runs, args.steps, meta, kernel_seeds, buildings, ignitions, sim_worlds)
     text = json.dumps(report, sort_keys=True)
     if args.json_file is not None:
         atomic_write(args.json_file, text + "\n")

@@ -340,10 +340,13 @@ def final_values(series: Sequence[Series], steps: int) -> dict[str, list[float]]
 
 def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, meta: dict,
                 kernel_seeds: Sequence[int], kernel_buildings: Sequence[KernelBuildings] | None = None,
-                kernel_ignitions: Sequence[KernelIgnitions] | None = None) -> dict:
+                kernel_ignitions: Sequence[KernelIgnitions] | None = None,
+                sim_worlds: Sequence[int] | None = None) -> dict:
     """`kernel_seeds[i]` is the seed of kernel run i; a seed listed again is a repeat of it, and the mean
     difference then weighs each seed by its repeats' mean. `kernel_buildings[i]` and `kernel_ignitions[i]`:
-    the buildings run i played and the fires it started (saved, so a later run can play sim_lite on them)."""
+    the buildings run i played and the fires it started (saved, so a later run can play sim_lite on them).
+    `sim_worlds[j]`: the kernel seed whose world sim_lite seed j played, when it played one; each kernel run
+    is then also judged against the sim_lite seeds of its own world (`by_kernel_seed`)."""
     cps = tuple(c for c in CHECKPOINTS if c <= steps)
     saved = tuple(sorted({*cps, steps}))  # the runs keep the last step too, so a saved file gives the finals
     out = {**meta, **compare(sim, kernel, cps),
@@ -370,7 +373,29 @@ def report_json(sim: Sequence[Series], kernel: Sequence[Series], steps: int, met
         both = [lo_b <= b <= hi_b and lo_n <= n <= hi_n for b, n in zip(fk["sqrt_b"], fk["burnt_out"], strict=True)]
         out["final_inside"] = {"both": both, "count": int(sum(both)), "of": len(both),
                                "mean_sqrt_b_difference": kernel_mean - float(np.mean(fs["sqrt_b"]))}
+        if sim_worlds is not None:
+            out["by_kernel_seed"] = _by_kernel_seed(fs, fk, kernel_seeds, sim_worlds)
+            same = [ok for row in out["by_kernel_seed"] for ok in row["inside"]]
+            out["final_inside"]["same_world"] = {"count": int(sum(same)), "of": len(same)}
     return out
+
+
+def _by_kernel_seed(fs: dict, fk: dict, kernel_seeds: Sequence[int], sim_worlds: Sequence[int]) -> list[dict]:
+    """Per kernel seed: its runs' final √B and burnt-out beside the range of the sim_lite seeds that played
+    its world."""
+    rows = []
+    for seed in sorted(set(int(s) for s in kernel_seeds)):
+        runs = [i for i, s in enumerate(kernel_seeds) if int(s) == seed]
+        sims = [j for j, w in enumerate(sim_worlds) if int(w) == seed]
+        if not sims:
+            continue
+        sb, sn = [fs["sqrt_b"][j] for j in sims], [fs["burnt_out"][j] for j in sims]
+        (lo_b, hi_b), (lo_n, hi_n) = quantile_range(sb), quantile_range(sn)
+        kb, kn = [fk["sqrt_b"][i] for i in runs], [fk["burnt_out"][i] for i in runs]
+        rows.append({"seed": seed, "kernel_sqrt_b": kb, "kernel_burnt_out": kn, "sim_seeds": len(sims),
+                     "sim_mean": float(np.mean(sb)), "sim_range": [lo_b, hi_b], "sim_burnt_out_range": [lo_n, hi_n],
+                     "inside": [bool(lo_b <= b <= hi_b and lo_n <= n <= hi_n) for b, n in zip(kb, kn, strict=True)]})
+    return rows
 
 
 def kernel_runs_from_json(data: dict, source: str) -> tuple[list[Series], list[int]]:
