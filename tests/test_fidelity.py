@@ -367,6 +367,7 @@ def test_kernel_world_plays_the_kernel_seeds_buildings_fires_and_burn_noise(monk
     kb = world["kernel"]["final"]["sqrt_b"][0]
     assert row["seed"] == 3 and row["sim_seeds"] == 2 and row["kernel_sqrt_b"] == [kb]
     assert row["sim_mean"] == pytest.approx(np.mean(world["sim"]["final"]["sqrt_b"]))
+    assert row["mean_sqrt_b_difference"] == pytest.approx(kb - row["sim_mean"])
     assert row["inside"][0] == (lo <= kb <= hi and row["sim_burnt_out_range"][0] <= row["kernel_burnt_out"][0]
                                 <= row["sim_burnt_out_range"][1])
     assert world["final_inside"]["same_world"] == {"count": int(row["inside"][0]), "of": 1}

@@ -189,7 +189,8 @@ def _table(report: dict) -> str:
             kv = " ".join(f"{b:.3f}" + ("" if ok else "*") for b, ok in zip(row["kernel_sqrt_b"], row["inside"],
                                                                            strict=True))
             lines.append(f"kernel seed {row['seed']}'s world: kernel √B {kv}; its {row['sim_seeds']} sim_lite seeds "
-                         f"{row['sim_mean']:.3f} ({lo:.3f}–{hi:.3f})")
+                         f"{row['sim_mean']:.3f} ({lo:.3f}–{hi:.3f}); kernel − sim_lite "
+                         f"{row['mean_sqrt_b_difference']:+.3f}")
         if "same_world" in fin:
             lines.append(f"against the sim_lite seeds of their own world: {fin['same_world']['count']} of "
                          f"{fin['same_world']['of']} kernel runs inside")

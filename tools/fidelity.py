@@ -394,6 +394,9 @@ def _by_kernel_seed(fs: dict, fk: dict, kernel_seeds: Sequence[int], sim_worlds:
         kb, kn = [fk["sqrt_b"][i] for i in runs], [fk["burnt_out"][i] for i in runs]
         rows.append({"seed": seed, "kernel_sqrt_b": kb, "kernel_burnt_out": kn, "sim_seeds": len(sims),
                      "sim_mean": float(np.mean(sb)), "sim_range": [lo_b, hi_b], "sim_burnt_out_range": [lo_n, hi_n],
+                     # On its own world sim_lite may barely vary (no brigades: not at all), so its range can be a
+                     # point; the difference of the means says how close the worlds are all the same.
+                     "mean_sqrt_b_difference": float(np.mean(kb) - np.mean(sb)),
                      "inside": [bool(lo_b <= b <= hi_b and lo_n <= n <= hi_n) for b, n in zip(kb, kn, strict=True)]})
     return rows
 
