@@ -24,9 +24,11 @@ Simplifications (all allowed by §1.9) and what they cost, measured against §7
   two footprints differ (Sakae: 1213 of 28333 pairs). Measured on Sakae (seed 1023, 300 steps) against a
   sequential walk: burnt 5/29/135 vs 5/30/135 at 100/200/300, median |ΔT| 0.001°; single buildings can
   ignite a step apart. G1–G3 have no shared cells: exact there.
-- **Independent burn noise**: each burning building draws its own g ~ N(μ_b, σ_b) every step from the
-  Generator, where the server replays one per-seed sequence for every building. Noise off (σ_b = 0) moves
-  our Sakae run from 135 to 139 burnt (server: 225 -> 228); the seed spread is far larger (below).
+- **Independent burn noise** (by default): each burning building draws its own g ~ N(μ_b, σ_b) every step
+  from the Generator, where the server replays one per-seed sequence for every building. Noise off (σ_b = 0)
+  moves our Sakae run from 135 to 139 burnt (server: 225 -> 228); the seed spread is far larger (below).
+  `FireParams.kernel_noise_seed` replays the server's own sequence for a kernel seed (`sim_lite.java_random`):
+  the fidelity tool uses it to play a kernel run's world.
 - **Our own ray draws**: the weights are one numpy draw per ray seed, not Java's `Random(1023)` sequence, so a
   single weight differs from the server's by the binomial ray noise and single runs differ as the server's
   own seeds do. Start points and offset vectors are truncated to whole mm and distances compared in whole mm
