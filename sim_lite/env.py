@@ -77,7 +77,7 @@ from sim_lite.perception import (
 from sim_lite.rcrs_cfg import read_cfg_included, read_cfgs
 from sim_lite.roads import road_graph
 from sim_lite.score import Score, Scorer
-from sim_lite.team import RadioNoise, RadioTeam, SharedTeam, tactical_map
+from sim_lite.team import CivilianSightings, RadioNoise, RadioTeam, SharedTeam, tactical_map
 from sim_lite.world_profile import DEFAULT_PROFILE, PROFILE_NAMES, WorldProfile, get_profile
 
 log = logging.getLogger(__name__)
@@ -214,6 +214,8 @@ class FireEnv:
         self.belief: TeamBelief | None = None
         #: The building indices each brigade perceived in the last step (line of sight only).
         self.sightings: list[np.ndarray] = []
+        #: The civilian indices each brigade perceived in the last step (line of sight only).
+        self.civilian_sightings: list[np.ndarray] = []
         self.ignite_at = {int(k): np.asarray(v, dtype=np.int64).reshape(-1) for k, v in (ignite_at or {}).items()}
         self._last_scheduled = max(self.ignite_at, default=0)
         self.graph = road_graph(city)
@@ -361,7 +363,7 @@ class FireEnv:
         tmap = tactical_map(self.city, self.graph, self.perception_config, self.config)
         if self.team_kind == "radio":
             return RadioTeam(tmap, strategy, self.brigade_ids.tolist(), self.config, lambda: self.sightings,
-                             noise=self.radio_noise, rng=self._radio_rng)
+                             noise=self.radio_noise, rng=self._radio_rng, civilians=self._civilians_seen)
         return SharedTeam(tmap, strategy, self.brigade_ids.tolist(), self.config)
 
     def _project_to_end(self, view: FireView) -> dict[str, Any]:
@@ -423,18 +425,30 @@ class FireEnv:
         parts = self.sightings = [sight.buildings_seen(x, y) for x, y in positions]
         seen_b = parts[0] if len(parts) == 1 else np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         seen_c = np.zeros(0, dtype=np.int64)
+        self.civilian_sightings = [seen_c] * len(positions)
         if civ.n:
             # Civilians stand still unless they walk: then whom a position sees is kept for the episode.
             civ_sight = self._civ_sight if self._walk is None else {}
             mask = np.zeros(civ.n, dtype=bool)
+            each = []
             for key in positions:
                 hit = civ_sight.get(key)
                 if hit is None:
                     hit = civ_sight[key] = sight.humans_seen(*key, civ.xy[:, 0], civ.xy[:, 1])
                 mask |= hit
+                each.append(hit.nonzero()[0])
             seen_c = mask.nonzero()[0]
+            self.civilian_sightings = each
         self.belief.observe(self.time, seen_b, self._fier, self._temp, seen_c, civ.xy, civ.building, civ.hp,
                             civ.damage)
+
+    def _civilians_seen(self) -> CivilianSightings | None:
+        """What each brigade saw of the civilians in the last step, for a team whose brigades keep their own."""
+        if self.belief is None:
+            return None
+        c = self.civilians
+        return CivilianSightings(self.civilian_sightings, self.belief.civilian_ids, c.xy, c.building, c.hp, c.damage,
+                                 self.perception_config)
 
     def _view(self) -> FireView:
         if self.belief is not None:

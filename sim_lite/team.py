@@ -35,7 +35,7 @@ from agent.fireview import FireConfig, FireView
 from agent.sight import SightMap
 from sim_lite.brigades import IGNORE_UNTIL
 from sim_lite.city import City
-from sim_lite.perception import PerceptionConfig, line_of_sight
+from sim_lite.perception import PerceptionConfig, TeamBelief, line_of_sight
 from sim_lite.roads import RoadGraph
 
 _ROUTES: weakref.WeakKeyDictionary[City, dict] = weakref.WeakKeyDictionary()
@@ -158,6 +158,20 @@ class RadioNoise:
         return cls(failure=p("input", "failure"), dropout=p("output", "dropout"))
 
 
+@dataclass(frozen=True)
+class CivilianSightings:
+    """The civilians each brigade perceived in one step (`seen[k]`: indices), beside every civilian's true
+    state, which a sighting reports at the map's precision."""
+
+    seen: Sequence[np.ndarray]
+    ids: np.ndarray
+    xy: np.ndarray
+    building: np.ndarray
+    hp: np.ndarray
+    damage: np.ndarray
+    config: PerceptionConfig
+
+
 class RadioTeam(SharedTeam):
     """A radio team, as `connect --team radio` plays: each brigade decides on what it has seen itself and
     what its mates said one step earlier (`agent.radio`), with one belief and one board per brigade.
@@ -171,13 +185,18 @@ class RadioTeam(SharedTeam):
     for every mate with the input `failure` probability and empties it for one mate with the output `dropout`
     probability (live on the test map 85.7 % of the reports were heard; 0.9 × 0.95 = 85.5 %).
 
+    The report carries buildings, not civilians (`agent.radio`), so a brigade knows only the civilians it has
+    seen itself, as a live radio brigade's own world does.
+
     `sightings()`: the building indices each brigade perceived in the step just run (`FireEnv.sightings`);
-    `rng`: the noise's generator (needed when `noise` loses anything).
+    `rng`: the noise's generator (needed when `noise` loses anything); `civilians()`: what each brigade saw
+    of the civilians in that step (`FireEnv`), or None to leave every brigade the view's civilians.
     """
 
     def __init__(self, tmap: tactics.TacticalMap, strategy: Any, brigade_ids: Sequence[int], config: FireConfig,
                  sightings: Callable[[], Sequence[np.ndarray]], noise: RadioNoise | None = None,
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None,
+                 civilians: Callable[[], CivilianSightings | None] | None = None) -> None:
         super().__init__(tmap, strategy, brigade_ids, config)
         n, nb = len(self.ids), tmap.static.n_buildings
         self.noise = noise or RadioNoise()
@@ -190,6 +209,8 @@ class RadioTeam(SharedTeam):
         self.last_seen = np.full((n, nb), -1, dtype=np.int64)
         self.boards = [tactics.TeamBoard() for _ in self.ids]
         self._said: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] | None = None  # last step's reports
+        self._civilians = civilians
+        self._known_civilians: list[TeamBelief] | None = None  # per brigade, made at the first sighting
 
     def _hear(self) -> None:
         """Fold the reports said last step into every mate's belief, where they are newer."""
@@ -212,6 +233,13 @@ class RadioTeam(SharedTeam):
                 if st is not None:
                     board.post(bid, st)
 
+    @staticmethod
+    def _with_own_civilians(view: FireView, known: TeamBelief) -> FireView:
+        idx = known.civ_known.nonzero()[0]
+        return replace(view, civilian_ids=known.civilian_ids[idx], civilian_xy=known.civ_xy[idx],
+                       civilian_building=known.civ_building[idx], civilian_hp=known.civ_hp[idx],
+                       civilian_damage=known.civ_damage[idx])
+
     def _heard_by(self, n: int) -> np.ndarray:
         """heard[j, k]: brigade k heard what j said last step (the channel's noise drew it so)."""
         heard = np.ones((n, n), dtype=bool)
@@ -232,6 +260,13 @@ class RadioTeam(SharedTeam):
             self.fieryness[k, idx] = view.fieryness[idx]
             self.temperature[k, idx] = view.temperature[idx]
             self.last_seen[k, idx] = t
+        civ = self._civilians() if self._civilians is not None else None
+        if civ is not None:
+            if self._known_civilians is None:
+                self._known_civilians = [TeamBelief(0, civ.ids, civ.config) for _ in range(n)]
+            nothing = np.zeros(0, dtype=np.int64)
+            for k, known in enumerate(self._known_civilians):
+                known.observe(t, nothing, nothing, nothing, civ.seen[k], civ.xy, civ.building, civ.hp, civ.damage)
         if step < IGNORE_UNTIL:
             self._said = None
             self.last = [None] * n
@@ -242,6 +277,8 @@ class RadioTeam(SharedTeam):
         for k in range(n):
             own = replace(view, fieryness=self.fieryness[k].copy(), temperature=self.temperature[k].copy(),
                           last_seen=self.last_seen[k].copy())
+            if self._known_civilians is not None:
+                own = self._with_own_civilians(own, self._known_civilians[k])
             out.append(self._play(k, own, own.last_seen, self.boards[k], self._refuges(own), areas, heard_late=True))
         self.last = out
         return list(out)

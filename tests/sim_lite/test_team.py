@@ -206,6 +206,39 @@ def test_a_radio_brigade_hears_what_its_mates_saw_one_step_late(fire_era_map, ma
     assert checked > 0
 
 
+def test_a_radio_brigade_knows_only_the_civilians_it_has_seen_itself(fire_era_map, map_config,
+                                                                    fire_era_scenario) -> None:
+    """The radio report carries buildings, not civilians (`agent.radio`): each brigade decides on the civilians
+    its own perception showed it, while the team's belief holds every brigade's."""
+    env = fire_era_env(fire_era_map, map_config, fire_era_scenario, "radio", steps=60)
+    view, _ = env.reset(seed=1)
+    asked: list[tuple[int, set[int]]] = []
+    base = make_strategy("extinguish_nearest_to_civilian")
+
+    class Recording:
+        def choose(self, v, me):  # noqa: ANN001, ANN202 - the strategy protocol
+            asked.append((me, set(np.asarray(v.civilian_ids).tolist())))
+            return base.choose(v, me)
+
+    team = env.team(Recording())
+    ids = env.belief.civilian_ids
+    own: list[set[int]] = [set() for _ in team.ids]
+    fewer = calls = 0
+    for _ in range(60):
+        asked.clear()
+        team.commands(view, env.brigade_areas())
+        for k, seen in enumerate(env.civilian_sightings):
+            own[k] |= set(ids[seen].tolist())
+        for me, civilians in asked:
+            assert civilians == own[me]  # what it saw itself, and nothing a mate saw
+            calls += bool(civilians)
+        team_known = set(ids[env.belief.civ_known].tolist())
+        assert all(o <= team_known for o in own)
+        fewer += sum(o < team_known for o in own)
+        view, *_ = env.step(team.last)
+    assert fewer > 0 and calls > 0  # brigades decided with civilians in view, not all knowing the same ones
+
+
 def test_a_radio_brigade_reads_its_mates_statuses_of_the_step_before(fire_era_map, map_config, fire_era_scenario) -> None:
     env = fire_era_env(fire_era_map, map_config, fire_era_scenario, "radio")
     view, _ = env.reset(seed=1)
