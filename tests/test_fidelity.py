@@ -296,6 +296,10 @@ def test_kernel_run_reads_the_random_fires_its_ignition_simulator_started(maps_d
     assert back.flags == fires.flags and back.gas_heating == fires.gas_heating
     with pytest.raises(fd.FidelityError, match="saved: kernel ignitions are not"):
         fd.KernelIgnitions.from_json({"flags": [[1]]}, "saved")
+    two_runs = {"kernel": {"runs": [{}, {}], "ignitions": [fires.to_json()]}}
+    with pytest.raises(fd.FidelityError, match="f.json: kernel ignitions must be one entry per kernel run"):
+        fd.kernel_ignitions_from_json(two_runs, "f.json")
+    assert fd.kernel_ignitions_from_json({"kernel": {"runs": []}}, "f.json") is None
     with pytest.raises(fd.FidelityError, match="run-y/rescue.log.xz: its ignitions are not this map's"):
         fd.KernelIgnitions(((3, 1),), {}, "run-y/rescue.log.xz").schedule(env.city)
 

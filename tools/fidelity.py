@@ -425,22 +425,21 @@ def kernel_runs_from_json(data: dict, source: str) -> tuple[list[Series], list[i
 
 def kernel_buildings_from_json(data: dict, source: str) -> list[KernelBuildings] | None:
     """The buildings of each saved kernel run ("kernel": {"buildings": [...]}), None if the file has none."""
-    rows = data.get("kernel", {}).get("buildings") if isinstance(data.get("kernel"), dict) else None
-    if rows is None:
-        return None
-    if not isinstance(rows, list) or len(rows) != len(data["kernel"].get("runs", ())):
-        raise FidelityError(f"{source}: kernel buildings must be one list per kernel run")
-    return [KernelBuildings.from_json(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
+    return _per_kernel_run(data, "buildings", KernelBuildings.from_json, source)
 
 
 def kernel_ignitions_from_json(data: dict, source: str) -> list[KernelIgnitions] | None:
     """The fires each saved kernel run started ("kernel": {"ignitions": [...]}), None if the file has none."""
-    rows = data.get("kernel", {}).get("ignitions") if isinstance(data.get("kernel"), dict) else None
+    return _per_kernel_run(data, "ignitions", KernelIgnitions.from_json, source)
+
+
+def _per_kernel_run(data: dict, key: str, parse: Callable[[Any, str], Any], source: str) -> list | None:
+    rows = data.get("kernel", {}).get(key) if isinstance(data.get("kernel"), dict) else None
     if rows is None:
         return None
     if not isinstance(rows, list) or len(rows) != len(data["kernel"].get("runs", ())):
-        raise FidelityError(f"{source}: kernel ignitions must be one entry per kernel run")
-    return [KernelIgnitions.from_json(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
+        raise FidelityError(f"{source}: kernel {key} must be one entry per kernel run")
+    return [parse(r, f"{source} (kernel run {i + 1})") for i, r in enumerate(rows)]
 
 
 def temp_workdir() -> tempfile.TemporaryDirectory:
