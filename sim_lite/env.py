@@ -447,8 +447,8 @@ class FireEnv:
         if self.belief is None:
             return None
         c = self.civilians
-        return CivilianSightings(self.civilian_sightings, self.belief.civilian_ids, c.xy, c.building, c.hp, c.damage,
-                                 self.perception_config)
+        return CivilianSightings(self.civilian_sightings, self.belief.civilian_ids, c.xy, c.building, c.hp,
+                                 c.damage, self.perception_config)
 
     def _view(self) -> FireView:
         if self.belief is not None:

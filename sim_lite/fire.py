@@ -459,7 +459,8 @@ class FireModel:
         self._burnable = self.inflammable & self._has_capacity
         self._warm_energy = NEGLIGIBLE_HEAT * self._cap_safe
         self._rad_coef = p.radiation_coefficient * p.stefan_boltzmann * pre.wall_area
-        self._kernel_noise = None if p.kernel_noise_seed is None else gaussians(p.kernel_noise_seed, KERNEL_NOISE_STEPS)
+        self._kernel_noise = (None if p.kernel_noise_seed is None
+                              else gaussians(p.kernel_noise_seed, KERNEL_NOISE_STEPS))
 
         # Building↔air coupling: Q = α_ab·S·(p/100)·(T_c − T_b); buildings without capacity do not couple.
         # Pairs are kept sorted by building so per-building sums are contiguous segments (np.add.reduceat).

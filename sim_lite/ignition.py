@@ -24,9 +24,10 @@ class IgnitionParams:
     random_lambda: float = 0.0  # ignition.random.lambda (fire_era Kobe 0.05, sakae-fire-era 0.09)
     gas_explosion_range: float = GAS_EXPLOSION_RANGE_MM
     gas_stations_explode: bool = True
-    # The random ignitions replayed instead of drawn (random_lambda is then unused): (step, building indices) pairs, e.g. a kernel run's, so
-    # that sim_lite plays the very fires that run's ignition simulator started. The kernel's random list does
-    # not depend on what the brigades do (§4), so one run's schedule holds for every strategy on its seed.
+    # The random ignitions replayed instead of drawn (random_lambda is then unused): (step, building indices)
+    # pairs, e.g. a kernel run's, so that sim_lite plays the very fires that run's ignition simulator started.
+    # The kernel's random list does not depend on what the brigades do (§4): one run's schedule holds for
+    # every strategy on its seed.
     schedule: tuple[tuple[int, tuple[int, ...]], ...] | None = None
 
     @property

@@ -210,7 +210,7 @@ class RadioTeam(SharedTeam):
         self.boards = [tactics.TeamBoard() for _ in self.ids]
         self._said: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] | None = None  # last step's reports
         self._civilians = civilians
-        self._known_civilians: list[TeamBelief] | None = None  # per brigade, made at the first sighting
+        self._known_civilians: list[TeamBelief] | None = None  # per brigade, from the first step
 
     def _hear(self) -> None:
         """Fold the reports said last step into every mate's belief, where they are newer."""

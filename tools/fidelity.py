@@ -213,7 +213,8 @@ class KernelIgnitions:
         from sim_lite.ignition import gas_blasts
 
         index = {int(b): i for i, b in enumerate(city.building_ids.tolist())}
-        foreign = sorted({b for _, b in self.flags if b not in index} | {g for g in self.gas_heating if g not in index})
+        foreign = sorted({b for _, b in self.flags if b not in index}
+                         | {g for g in self.gas_heating if g not in index})
         if foreign:
             raise FidelityError(f"{self.source}: its ignitions are not this map's (buildings {foreign[:5]} "
                                 "are not on it)")
@@ -228,7 +229,8 @@ class KernelIgnitions:
         return tuple((t, tuple(sorted(set(ids)))) for t, ids in sorted(by_step.items()))
 
     def to_json(self) -> dict:
-        return {"flags": [list(f) for f in self.flags], "gas_heating": sorted([g, t] for g, t in self.gas_heating.items())}
+        return {"flags": [list(f) for f in self.flags],
+                "gas_heating": sorted([g, t] for g, t in self.gas_heating.items())}
 
     @staticmethod
     def from_json(data: Any, source: str) -> KernelIgnitions:
