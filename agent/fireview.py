@@ -26,6 +26,7 @@ NEVER_BURNT = (UNBURNT, WATER_DAMAGE)
 REFUGE_NO_REFILL_FIERYNESS = frozenset((INFERNO, MODERATE_DAMAGE, SEVERE_DAMAGE))
 
 FLOOR_HEIGHT_M = 3.0  # the fire simulator's hard-coded floor height (SIMULATION.md §1.1)
+IGNITION_ENERGY_FACTOR = 1.5  # ignition sets a building's energy to this × its ignition point × C (§1.7)
 HP_MAX = 10000  # every human's starting HP in RCRS (PROTOCOL.md §5.7)
 
 # Buildings whose centres are closer than this (mm) are fire neighbours; see `fire_neighbours`.

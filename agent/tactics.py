@@ -64,7 +64,15 @@ from typing import Any
 import numpy as np
 
 from agent.decision import rules
-from agent.fireview import BURNT_OUT, NEVER_BURNT, UNBURNT, FireConfig, FireView, on_fire
+from agent.fireview import (
+    BURNT_OUT,
+    IGNITION_ENERGY_FACTOR,
+    NEVER_BURNT,
+    UNBURNT,
+    FireConfig,
+    FireView,
+    on_fire,
+)
 from agent.sight import SightMap
 
 #: Rough travel speed of a rescue agent, mm per step (≈0.7 m/s over 60 s, PROTOCOL §5.3). Only used to
@@ -137,8 +145,6 @@ WET_MARGIN = 2.0
 #: The city is quiet, and brigades wet buildings, when no fire is known and every inflammable building was
 #: seen within this many steps (before that, early in a run, an initial fire may burn unseen).
 WET_QUIET_STEPS = 10
-#: Ignition sets a building's energy to this many times its ignition point (SIMULATION.md §1.7).
-IGNITED_FACTOR = 1.5
 
 
 # ------------------------------------------------------------------------------------------- commands
@@ -570,14 +576,14 @@ class TacticalMap:
 
     def wet_quota(self, b: int) -> float:
         """Water to pour on unburnt building `b` so that it goes out the step it lights (rule 6): `WET_MARGIN`
-        times what cools it from ignition (`IGNITED_FACTOR` × the ignition point, one step of burn gain), at
+        times what cools it from ignition (`IGNITION_ENERGY_FACTOR` × the ignition point, one step of burn gain), at
         most a tank; 0 for a building that is not heavy (`WET_ABOVE_SHOTS`) or cannot burn."""
         return float(self._wet_quotas()[b])
 
     def _wet_quotas(self) -> np.ndarray:
         """`wet_quota` of every building, computed once per map."""
         if self._wet_quota is None:
-            need = np.array([self.water_needed(k, IGNITED_FACTOR * IGNITION_T, gain_steps=1.0)
+            need = np.array([self.water_needed(k, IGNITION_ENERGY_FACTOR * IGNITION_T, gain_steps=1.0)
                              for k in range(self.static.n_buildings)])
             heavy = self.static.inflammable & (need > WET_ABOVE_SHOTS * float(self.fire.max_water_per_step))
             self._wet_quota = np.where(heavy, np.minimum(WET_MARGIN * need, float(self.fire.tank_maximum)), 0.0)

@@ -407,8 +407,7 @@ class FireEnv:
             self.civilians.apply_collapse(self._civ_rng, self._brokenness, self._brokenness)
 
     def _fire_over(self) -> bool:
-        if (self._pending.size or self.ignition_params.drawn
-                or self.time < max(self._last_scheduled, self.ignition_params.last_scheduled)):
+        if self._pending.size or self.ignition_params.random_lambda > 0 or self.time < self._last_scheduled:
             return False
         if np.count_nonzero(on_fire(self._fier)):
             return False

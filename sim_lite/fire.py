@@ -72,6 +72,7 @@ from agent.fireview import (
     BURNT_OUT,
     FLOOR_HEIGHT_M,
     HEATING,
+    IGNITION_ENERGY_FACTOR,
     INFERNO,
     MINOR_DAMAGE,
     MODERATE_DAMAGE,
@@ -122,7 +123,7 @@ class FireParams:
     gamma: float = _key(0.2, "resq-fire.gamma")
     burn_rate_mean: float = _key(0.15, "resq-fire.burn-rate-average")
     burn_rate_sd: float = _key(0.02, "resq-fire.burn-rate-variance")
-    ignition_factor: float = _key(1.5)  # hard-coded
+    ignition_factor: float = _key(IGNITION_ENERGY_FACTOR)  # hard-coded
     min_burn_fraction: float = _key(0.005)  # hard-coded
     floor_height: float = _key(FLOOR_HEIGHT_M)  # hard-coded, m
     wooden_capacity: float = _key(1.1, "resq-fire.wooden_capacity")

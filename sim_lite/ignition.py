@@ -24,42 +24,12 @@ class IgnitionParams:
     random_lambda: float = 0.0  # ignition.random.lambda (fire_era Kobe 0.05, sakae-fire-era 0.09)
     gas_explosion_range: float = GAS_EXPLOSION_RANGE_MM
     gas_stations_explode: bool = True
-    # The random ignitions replayed instead of drawn (random_lambda is then unused): (step, building indices)
-    # pairs, e.g. a kernel run's, so that sim_lite plays the very fires that run's ignition simulator started.
-    # The kernel's random list does not depend on what the brigades do (§4): one run's schedule holds for
-    # every strategy on its seed.
-    schedule: tuple[tuple[int, tuple[int, ...]], ...] | None = None
-
-    @property
-    def drawn(self) -> bool:
-        """Whether random ignitions are drawn at a rate, so a fire can start at any step."""
-        return self.schedule is None and self.random_lambda > 0
-
-    @property
-    def last_scheduled(self) -> int:
-        return max((t for t, _ in self.schedule or ()), default=0)
 
 
 def ignitable(fieryness: np.ndarray, inflammable: np.ndarray) -> np.ndarray:
     """Buildings an IGNITION flag would light: inflammable and fieryness 0 or 4."""
     f = np.asarray(fieryness)
     return np.asarray(inflammable, dtype=bool) & ((f == UNBURNT) | (f == WATER_DAMAGE))
-
-
-def gas_blasts(city: City, explosion_range: float = GAS_EXPLOSION_RANGE_MM) -> dict[int, np.ndarray]:
-    """Per gas station (building index): the buildings its explosion flags, those whose bounding box meets the
-    square of half-side `explosion_range` centred on the station (§4.3)."""
-    gas = np.flatnonzero(city.building_urn == GAS_STATION)
-    if not len(gas):
-        return {}
-    boxes = np.array([[a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()] for a in city.building_apexes])
-    r = explosion_range
-    out = {}
-    for g in gas:
-        cx, cy = city.building_xy[g]
-        hit = (boxes[:, 0] <= cx + r) & (boxes[:, 2] >= cx - r) & (boxes[:, 1] <= cy + r) & (boxes[:, 3] >= cy - r)
-        out[int(g)] = np.flatnonzero(hit)
-    return out
 
 
 class Ignition:
@@ -72,26 +42,24 @@ class Ignition:
         # Shuffled once at start-up; non-inflammable buildings are in the list too (they just never light).
         self._order = rng.permutation(n)
         self._next = 0
-        self._schedule: dict[int, np.ndarray] | None = None
-        if params.schedule is not None:
-            self._schedule = {}
-            for t, ids in params.schedule:
-                if len(ids) and (min(ids) < 0 or max(ids) >= n):
-                    raise ValueError(f"ignition schedule, step {t}: building index out of range (city has {n})")
-                self._schedule[int(t)] = np.asarray(ids, dtype=np.int64)
         self.gas = np.flatnonzero(city.building_urn == GAS_STATION)
         self._gas_done = np.zeros(len(self.gas), dtype=bool)
-        blasts = gas_blasts(city, params.gas_explosion_range)
-        self._blast: list[np.ndarray] = [blasts[int(g)] for g in self.gas]
+        self._blast: list[np.ndarray] = []
+        r = params.gas_explosion_range
+        if len(self.gas):
+            boxes = np.array(
+                [[a[:, 0].min(), a[:, 1].min(), a[:, 0].max(), a[:, 1].max()] for a in city.building_apexes]
+            )
+            for g in self.gas:
+                cx, cy = city.building_xy[g]
+                hit = (boxes[:, 0] <= cx + r) & (boxes[:, 2] >= cx - r) & (boxes[:, 1] <= cy + r) & (boxes[:, 3] >= cy - r)
+                self._blast.append(np.flatnonzero(hit))
 
     def flags(self, time: int, fieryness_prev: np.ndarray) -> np.ndarray:
         """Buildings flagged IGNITION at step `time` (they burn from time + 1), from the state at time − 1."""
         out: list[np.ndarray] = []
         lam = self.params.random_lambda
-        if self._schedule is not None:
-            if time in self._schedule:
-                out.append(self._schedule[time])
-        elif lam > 0 and self._next < len(self._order):
+        if lam > 0 and self._next < len(self._order):
             k = int(self.rng.poisson(lam))
             if k:
                 out.append(self._order[self._next : self._next + k])

@@ -234,11 +234,12 @@ class RadioTeam(SharedTeam):
                     board.post(bid, st)
 
     @staticmethod
-    def _with_own_civilians(view: FireView, known: TeamBelief) -> FireView:
+    def _own_civilians(known: TeamBelief) -> dict[str, np.ndarray]:
+        """A brigade's own civilians, as the FireView fields that hold them."""
         idx = known.civ_known.nonzero()[0]
-        return replace(view, civilian_ids=known.civilian_ids[idx], civilian_xy=known.civ_xy[idx],
-                       civilian_building=known.civ_building[idx], civilian_hp=known.civ_hp[idx],
-                       civilian_damage=known.civ_damage[idx])
+        return {"civilian_ids": known.civilian_ids[idx], "civilian_xy": known.civ_xy[idx],
+                "civilian_building": known.civ_building[idx], "civilian_hp": known.civ_hp[idx],
+                "civilian_damage": known.civ_damage[idx]}
 
     def _heard_by(self, n: int) -> np.ndarray:
         """heard[j, k]: brigade k heard what j said last step (the channel's noise drew it so)."""
@@ -275,10 +276,9 @@ class RadioTeam(SharedTeam):
                       for k in range(n)]
         out: list[tactics.Command | None] = []
         for k in range(n):
+            civilians = {} if self._known_civilians is None else self._own_civilians(self._known_civilians[k])
             own = replace(view, fieryness=self.fieryness[k].copy(), temperature=self.temperature[k].copy(),
-                          last_seen=self.last_seen[k].copy())
-            if self._known_civilians is not None:
-                own = self._with_own_civilians(own, self._known_civilians[k])
+                          last_seen=self.last_seen[k].copy(), **civilians)
             out.append(self._play(k, own, own.last_seen, self.boards[k], self._refuges(own), areas, heard_late=True))
         self.last = out
         return list(out)

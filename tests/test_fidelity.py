@@ -301,28 +301,30 @@ def test_kernel_run_reads_the_random_fires_its_ignition_simulator_started(maps_d
         fd.kernel_ignitions_from_json(two_runs, "f.json")
     assert fd.kernel_ignitions_from_json({"kernel": {"runs": []}}, "f.json") is None
     with pytest.raises(fd.FidelityError, match="run-y/rescue.log.xz: its ignitions are not this map's"):
-        fd.KernelIgnitions(((3, 1),), {}, "run-y/rescue.log.xz").schedule(env.city)
+        fd.KernelIgnitions(((3, 1),), {}, "run-y/rescue.log.xz").ignite_at(env.city)
 
 
 def test_a_gas_station_blast_is_left_to_sim_lite_and_the_random_fires_are_replayed(maps_dir) -> None:
     """A blast the kernel raised the step after a gas station first heated is not a random ignition: sim_lite's
     own gas stations explode when its fires reach them. A random flag in the same step stays."""
     from sim_lite.city import GAS_STATION
-    from sim_lite.ignition import gas_blasts
+    from sim_lite.ignition import Ignition, IgnitionParams
 
     with fd.temp_workdir() as work:
         sakae = maps_dir / "sakae-fire-era"
         city = fd.sim_env(sakae, fd.kernel_scenario_file(sakae, None, Path(work)), "fire-era", 10).city
     ids = city.building_ids.tolist()
     gas = int(np.flatnonzero(city.building_urn == GAS_STATION)[0])
-    blast = gas_blasts(city)[gas].tolist()
+    heating = np.zeros(city.n_buildings, dtype=np.int64)
+    heating[gas] = 1
+    blast = Ignition(city, IgnitionParams(), np.random.default_rng(0)).flags(151, heating).tolist()
     other = next(i for i in range(len(ids)) if i not in blast)
     flags = ((12, ids[other]),) + tuple((151, ids[b]) for b in blast) + ((151, ids[other + 1]),)
-    schedule = fd.KernelIgnitions(flags, {ids[gas]: 150}).schedule(city)
-    assert len(blast) > 1 and other + 1 not in blast
-    assert schedule == ((12, (other,)), (151, (other + 1,)))
+    lit = fd.KernelIgnitions(flags, {ids[gas]: 150}).ignite_at(city)
+    assert len(blast) > 1 and gas in blast and other + 1 not in blast
+    assert lit == {13: [other], 152: [other + 1]}  # flagged at t: lit just before t + 1
     # The same flags without that gas station heating first are random ignitions, all replayed.
-    assert fd.KernelIgnitions(flags, {}).schedule(city)[1] == (151, tuple(sorted(blast + [other + 1])))
+    assert fd.KernelIgnitions(flags, {}).ignite_at(city)[152] == sorted(blast + [other + 1])
 
 
 def test_kernel_ignitions_from_live_runs_are_saved_and_replayed(monkeypatch, tmp_path, capsys, maps_dir) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from agent.atomic import atomic_write
 from agent.team import TEAM_MODES
+from sim_lite.perception import PERCEPTION_MODES
 from sim_lite.world_profile import KERNEL_PROFILES
 from tools import fidelity as fd
 from tools.cli import UsageError, load_qtable
@@ -67,7 +68,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the team in both worlds: 'shared' (default) plays one belief and one blackboard for all "
                         "brigades; 'radio' gives each brigade its own and the radio (sim_lite's loses reports to the noise of the "
                         "map's comms.cfg, as the kernel's channel does)")
-    p.add_argument("--perception", choices=("los", "omniscient"), default="los",
+    p.add_argument("--perception", choices=PERCEPTION_MODES, default="los",
                    help="sim_lite's brigades see by line of sight (default) or see everything")
     built = p.add_mutually_exclusive_group()
     built.add_argument("--fixed-buildings", action="store_true",
@@ -273,12 +274,12 @@ def run(args: argparse.Namespace) -> int:
             for seed in range(args.seeds):
                 if not args.json and seed % 5 == 0:
                     say(f"sim_lite episode {seed + 1}/{args.seeds} ...")
+                run = seed % len(kernel_seeds) if kernel_seeds else None  # the kernel run whose world it plays
                 env = fd.sim_env(map_dir, scenario, args.profile, args.steps, perception=args.perception,
                                  gis_seed=None if args.fixed_buildings else seed, team=args.team,
-                                 buildings=buildings[seed % len(buildings)] if args.kernel_buildings else None,
-                                 ignitions=ignitions[seed % len(ignitions)] if args.kernel_ignitions else None,
-                                 kernel_noise_seed=kernel_seeds[seed % len(kernel_seeds)]
-                                 if args.kernel_burn_noise else None)
+                                 buildings=buildings[run] if args.kernel_buildings else None,
+                                 ignitions=ignitions[run] if args.kernel_ignitions else None,
+                                 kernel_noise_seed=kernel_seeds[run] if args.kernel_burn_noise else None)
                 sim_runs.append(fd.sim_series(env, player, seed))
         except fd.FidelityError as exc:
             raise UsageError(str(exc)) from None

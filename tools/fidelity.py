@@ -137,10 +137,11 @@ def sim_env(map_dir: Path, scenario_path: Path | None, profile: str, steps: int,
         raise FidelityError(str(exc)) from None
     world = get_profile(profile)
     lam = world.ignition_rate(cfg.random_lambda)
-    schedule = None if ignitions is None else ignitions.schedule(city)
+    if ignitions is not None:  # the kernel run's random fires instead of our own draws
+        lam = 0.0
     return FireEnv(city, profile=world, fire_config=cfg.fire_config, params=params, steps=steps,
-                   ignition=IgnitionParams(random_lambda=lam, schedule=schedule), early_termination=False,
-                   civilians_walk=True,
+                   ignition=IgnitionParams(random_lambda=lam), early_termination=False, civilians_walk=True,
+                   ignite_at=None if ignitions is None else ignitions.ignite_at(city),
                    collapse=True, perception=perception, perception_config=cfg.perception, team=team,
                    radio_noise=cfg.radio_noise)
 
@@ -206,11 +207,12 @@ class KernelIgnitions:
     gas_heating: dict[int, int]  # gas station id -> first step at fieryness 1
     source: str = "kernel run"
 
-    def schedule(self, city: Any) -> tuple[tuple[int, tuple[int, ...]], ...]:
-        """The random ignitions as sim_lite's `IgnitionParams.schedule` on `city` (building indices): every flag
-        except those of a gas-station blast, which the kernel raises the step after the station first heats and
-        sim_lite's own gas stations raise when its fires get there."""
-        from sim_lite.ignition import gas_blasts
+    def ignite_at(self, city: Any) -> dict[int, list[int]]:
+        """The random ignitions as `FireEnv(ignite_at=...)` on `city` (building indices): a flag raised at step
+        t lights its building just before step t + 1, as on the kernel. A gas-station blast is left out, since
+        sim_lite's own stations raise theirs when its fires get there. Which flags are blasts, sim_lite's
+        ignition simulator says, given the steps at which the kernel's stations first heated."""
+        from sim_lite.ignition import Ignition, IgnitionParams
 
         index = {int(b): i for i, b in enumerate(city.building_ids.tolist())}
         foreign = sorted({b for _, b in self.flags if b not in index}
@@ -218,15 +220,17 @@ class KernelIgnitions:
         if foreign:
             raise FidelityError(f"{self.source}: its ignitions are not this map's (buildings {foreign[:5]} "
                                 "are not on it)")
-        blasts = gas_blasts(city)
-        blasted: dict[int, set[int]] = {}
-        for g, t in self.gas_heating.items():
-            blasted.setdefault(t + 1, set()).update(blasts.get(index[g], np.zeros(0, dtype=np.int64)).tolist())
-        by_step: dict[int, list[int]] = {}
-        for t, b in self.flags:
-            if index[b] not in blasted.get(t, ()):
-                by_step.setdefault(t, []).append(index[b])
-        return tuple((t, tuple(sorted(set(ids)))) for t, ids in sorted(by_step.items()))
+        stations = Ignition(city, IgnitionParams(), np.random.default_rng(0))  # no random draws: blasts only
+        heated = np.zeros(city.n_buildings, dtype=np.int64)
+        out: dict[int, list[int]] = {}
+        for t in sorted({t for t, _ in self.flags}):
+            heated[:] = 0
+            heated[[index[g] for g, h in self.gas_heating.items() if h == t - 1]] = HEATING
+            blasted = set(stations.flags(t, heated).tolist())
+            lit = sorted({index[b] for s, b in self.flags if s == t} - blasted)
+            if lit:
+                out[t + 1] = lit
+        return out
 
     def to_json(self) -> dict:
         return {"flags": [list(f) for f in self.flags],

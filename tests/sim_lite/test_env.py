@@ -156,31 +156,6 @@ def test_ignition_draws_each_building_once_at_rate_lambda() -> None:
     assert len(flat) == pytest.approx(200, abs=45)  # Poisson(0.5) × 400 steps
 
 
-def test_a_replayed_schedule_flags_its_buildings_at_its_steps_and_draws_none() -> None:
-    """A kernel run's random ignitions replayed: exactly the scheduled buildings at their steps, whatever the
-    rate; gas stations still explode on their own; a schedule for another city is one clear error."""
-    from sim_lite.ignition import Ignition
-
-    city = generate_city(np.random.default_rng(1), blocks=(6, 6), lots_per_block=4)
-    params = IgnitionParams(random_lambda=5.0, schedule=((3, (7,)), (9, (2, 11))))
-    ign = Ignition(city, params, np.random.default_rng(3))
-    quiet = np.zeros(city.n_buildings, dtype=np.int64)
-    got = {t: ign.flags(t, quiet).tolist() for t in range(1, 13)}
-    assert got == {t: [7] if t == 3 else [2, 11] if t == 9 else [] for t in range(1, 13)}
-    assert params.last_scheduled == 9 and not params.drawn and IgnitionParams(random_lambda=0.1).drawn
-    with pytest.raises(ValueError, match="step 4: building index out of range"):
-        Ignition(city, IgnitionParams(schedule=((4, (city.n_buildings,)),)), np.random.default_rng(0))
-    # An episode replays them: a flagged unburnt building burns from the step after.
-    env = world_env(city, n_brigades=0, ignition=IgnitionParams(schedule=((2, (5,)),)), early_termination=False,
-                    steps=4)
-    view, _ = env.reset(seed=0)
-    seen = []
-    for _ in range(4):
-        view, *_ = env.step([])
-        seen.append(int(view.fieryness[5]))
-    assert seen[:2] == [0, 0] and seen[2] != 0
-
-
 def test_gas_station_explodes_once_when_heating() -> None:
     from sim_lite.city import GAS_STATION
     from sim_lite.ignition import Ignition
